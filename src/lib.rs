@@ -22,5 +22,7 @@
 pub mod math;
 pub mod report;
 pub mod scene;
+pub mod service;
+pub mod session;
 pub mod solver;
 pub mod sph;

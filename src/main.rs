@@ -15,7 +15,7 @@ use sph_cosim::solver::{Integrator, Solver};
 #[command(
     name = "sph-cosim",
     version,
-    about = "2D delta-plus SPH co-simulation: run scenes, validate cases"
+    about = "2D delta-plus SPH co-simulation: run scenes, validate cases, serve the gRPC API"
 )]
 struct Cli {
     /// Worker threads (default: all cores, or RAYON_NUM_THREADS).
@@ -52,6 +52,98 @@ enum Command {
     },
     /// List the built-in scenes and validation cases.
     Scenes,
+    /// Serve the co-simulation gRPC API (sph_cosim.v1.CoSimulation, health, reflection).
+    Serve(ServeArgs),
+}
+
+/// `serve` options.
+#[derive(clap::Args)]
+struct ServeArgs {
+    /// Address to listen on; a port of 0 picks a free one. Anything but loopback must be asked for
+    /// explicitly. Prints `LISTENING host:port` on stdout once bound.
+    #[arg(long, default_value = "127.0.0.1:50051")]
+    addr: std::net::SocketAddr,
+    /// File holding a bearer token; every call must then send `authorization: Bearer <token>`.
+    #[arg(long, value_name = "FILE")]
+    token_file: Option<std::path::PathBuf>,
+    /// Most sessions held at once.
+    #[arg(long, default_value_t = 64)]
+    max_sessions: usize,
+    /// Most fluid particles in one session.
+    #[arg(long, default_value_t = 2_000_000)]
+    max_particles_per_session: u64,
+    /// Most fluid particles over all sessions.
+    #[arg(long, default_value_t = 8_000_000)]
+    max_total_particles: u64,
+    /// Most in-memory saved states per session.
+    #[arg(long, default_value_t = 64)]
+    max_saved_states: usize,
+    /// Most solver sub-steps one Step call may need.
+    #[arg(long, default_value_t = 1_000_000)]
+    max_substeps_per_step: u64,
+    /// Largest request message in bytes (ImportState carries whole states).
+    #[arg(long, default_value_t = 256 << 20)]
+    max_request_bytes: usize,
+    /// Seconds a session may stay unused before it is terminated.
+    #[arg(long, default_value_t = 1800.0)]
+    idle_timeout_s: f64,
+}
+
+fn serve(args: ServeArgs) -> Result<()> {
+    use sph_cosim::service::auth::TokenAuth;
+    use sph_cosim::service::{server, ServerOptions};
+    use sph_cosim::session::Limits;
+    use std::io::Write;
+
+    if !(args.idle_timeout_s.is_finite() && args.idle_timeout_s > 0.0) {
+        bail!("--idle-timeout-s must be finite and > 0");
+    }
+    let auth = match &args.token_file {
+        Some(path) => TokenAuth::from_file(path)
+            .with_context(|| format!("reading --token-file {}", path.display()))?,
+        None => TokenAuth::default(),
+    };
+    let options = ServerOptions {
+        limits: Limits {
+            max_sessions: args.max_sessions,
+            max_particles_per_session: args.max_particles_per_session,
+            max_total_particles: args.max_total_particles,
+            max_saved_states: args.max_saved_states,
+            max_substeps_per_step: args.max_substeps_per_step,
+            idle_timeout: std::time::Duration::from_secs_f64(args.idle_timeout_s),
+        },
+        max_request_bytes: args.max_request_bytes,
+        auth,
+    };
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?;
+    runtime.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(args.addr)
+            .await
+            .with_context(|| format!("binding {}", args.addr))?;
+        let local = listener.local_addr()?;
+        if !local.ip().is_loopback() {
+            eprintln!("warning: listening on {local}, reachable from other machines");
+        }
+        println!("LISTENING {local}");
+        std::io::stdout().flush()?;
+        eprintln!(
+            "sph-cosim serve: {} threads for the solver; auth {}; Ctrl-C or SIGTERM stops",
+            rayon::current_num_threads(),
+            if args.token_file.is_some() {
+                "on"
+            } else {
+                "off"
+            }
+        );
+        server::serve(listener, options, server::shutdown_signal())
+            .await
+            .context("serving")?;
+        eprintln!("sph-cosim serve: shut down");
+        Ok(())
+    })
 }
 
 /// The scene options `run` and `validate` share.
@@ -297,6 +389,7 @@ fn main() -> Result<()> {
             }
             Ok(())
         }
+        Command::Serve(args) => serve(args),
         Command::Scenes => {
             println!("built-in scenes:");
             for s in BUILTIN_SCENES {

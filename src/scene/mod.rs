@@ -38,6 +38,130 @@ pub struct Scene {
     pub numerics: NumericsSection,
     /// Run length.
     pub time: TimeSection,
+    /// Co-simulation variables the scene declares (`[[variable]]`): inputs the master sets at every
+    /// step and parameters it may override at `Init`. The built-in outputs are always there.
+    #[serde(default)]
+    pub variable: Vec<VariableDecl>,
+}
+
+/// The causality a scene may declare (outputs are the engine's, not declared).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DeclaredCausality {
+    /// Fixed at `Init` (overridable there); changeable between steps only if `tunable`.
+    Parameter,
+    /// Set by the master at each step; holds until changed.
+    Input,
+}
+
+/// What a declared variable drives in the engine.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VariableTarget {
+    /// `fluid.viscosity`, ν (m²/s); a parameter.
+    Viscosity,
+    /// `fluid.sound_speed`, c0 (m/s); a parameter.
+    SoundSpeed,
+    /// `fluid.max_density_deviation`, the density guard (1); a parameter.
+    MaxDensityDeviation,
+    /// x component of a uniform body force per unit mass added to gravity (m/s²); an input.
+    BodyForceX,
+    /// y component of a uniform body force per unit mass added to gravity (m/s²); an input.
+    BodyForceY,
+}
+
+/// The outputs every scene has, in value-reference order (declared names must not repeat them).
+pub const ENGINE_OUTPUTS: &[&str] = &[
+    "time",
+    "kinetic_energy",
+    "max_speed",
+    "max_density_deviation",
+];
+
+impl VariableTarget {
+    /// The physically meaningful range of the quantity (ν ≥ 0; c0 and the guard > 0).
+    pub fn physical_range(self) -> (Real, Real) {
+        match self {
+            Self::Viscosity => (0.0, Real::INFINITY),
+            Self::SoundSpeed | Self::MaxDensityDeviation => (Real::MIN_POSITIVE, Real::INFINITY),
+            Self::BodyForceX | Self::BodyForceY => (Real::NEG_INFINITY, Real::INFINITY),
+        }
+    }
+
+    /// The SI unit of the quantity.
+    pub fn unit(self) -> &'static str {
+        match self {
+            Self::Viscosity => "m2/s",
+            Self::SoundSpeed => "m/s",
+            Self::MaxDensityDeviation => "1",
+            Self::BodyForceX | Self::BodyForceY => "m/s2",
+        }
+    }
+
+    /// The causality the target takes.
+    pub fn causality(self) -> DeclaredCausality {
+        match self {
+            Self::Viscosity | Self::SoundSpeed | Self::MaxDensityDeviation => {
+                DeclaredCausality::Parameter
+            }
+            Self::BodyForceX | Self::BodyForceY => DeclaredCausality::Input,
+        }
+    }
+
+    /// The scene's own value of a parameter target (`None` for inputs, which start at `start`).
+    pub fn scene_value(self, scene: &Scene) -> Option<Real> {
+        match self {
+            Self::Viscosity => Some(scene.fluid.viscosity),
+            Self::SoundSpeed => Some(scene.fluid.sound_speed),
+            Self::MaxDensityDeviation => Some(scene.fluid.max_density_deviation),
+            Self::BodyForceX | Self::BodyForceY => None,
+        }
+    }
+
+    /// Writes a parameter value into the scene before it is built (no effect for inputs).
+    pub fn apply_to_scene(self, scene: &mut Scene, value: Real) {
+        match self {
+            Self::Viscosity => scene.fluid.viscosity = value,
+            Self::SoundSpeed => scene.fluid.sound_speed = value,
+            Self::MaxDensityDeviation => scene.fluid.max_density_deviation = value,
+            Self::BodyForceX | Self::BodyForceY => {}
+        }
+    }
+}
+
+/// `[[variable]]`: one declared co-simulation variable.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VariableDecl {
+    /// Unique name (letters, digits, `_`, `.`), e.g. `nu` or `force_x`.
+    pub name: String,
+    /// `parameter` or `input`; must match the target's causality.
+    pub causality: DeclaredCausality,
+    /// What it drives.
+    pub target: VariableTarget,
+    /// Inputs: the value at `Init` (default 0). Parameters take the scene's value of the target.
+    pub start: Option<Real>,
+    /// Smallest accepted value (default: unbounded).
+    pub min: Option<Real>,
+    /// Largest accepted value (default: unbounded).
+    pub max: Option<Real>,
+    /// Parameters only: whether `SetVariables` may change it between steps.
+    #[serde(default)]
+    pub tunable: bool,
+    /// Human-readable description.
+    #[serde(default)]
+    pub description: String,
+}
+
+impl VariableDecl {
+    /// The accepted range: [min, max] as declared, within the target's physical range.
+    pub fn range(&self) -> (Real, Real) {
+        let (lo, hi) = self.target.physical_range();
+        (
+            self.min.unwrap_or(lo).max(lo),
+            self.max.unwrap_or(hi).min(hi),
+        )
+    }
 }
 
 /// `[fluid]`.

@@ -1,6 +1,6 @@
 //! Semantic checks of a parsed scene; each error names the field and the reason.
 
-use super::{InitialFlow, Region, Scene, SceneError};
+use super::{DeclaredCausality, InitialFlow, Region, Scene, SceneError};
 use crate::math::Real;
 
 /// The most fluid particles a scene may ask for (about 10 GB of particle data at the engine's ~500 B
@@ -206,6 +206,93 @@ impl Scene {
             return Err(invalid("numerics.reorder_interval", "must be at least 1"));
         }
         positive("time.end", self.time.end)?;
+        self.validate_variables()
+    }
+
+    /// `[[variable]]`: unique well-formed names, causality matching the target, ranges that hold the
+    /// start value (inputs) or the scene's value (parameters).
+    fn validate_variables(&self) -> Result<(), SceneError> {
+        let mut targets = Vec::new();
+        for (k, v) in self.variable.iter().enumerate() {
+            let field = |f: &str| format!("variable[{k}].{f}");
+            let ok_char = |c: char| c.is_ascii_alphanumeric() || c == '_' || c == '.';
+            if v.name.is_empty() || !v.name.chars().all(ok_char) {
+                return Err(invalid(
+                    field("name"),
+                    format!("`{}` must be non-empty letters, digits, `_` or `.`", v.name),
+                ));
+            }
+            if super::ENGINE_OUTPUTS.contains(&v.name.as_str()) {
+                return Err(invalid(
+                    field("name"),
+                    format!("`{}` is a built-in output", v.name),
+                ));
+            }
+            if self.variable[..k].iter().any(|o| o.name == v.name) {
+                return Err(invalid(
+                    field("name"),
+                    format!("`{}` is declared twice", v.name),
+                ));
+            }
+            if targets.contains(&v.target) {
+                return Err(invalid(
+                    field("target"),
+                    format!("{:?} is driven by another variable already", v.target),
+                ));
+            }
+            targets.push(v.target);
+            if v.causality != v.target.causality() {
+                return Err(invalid(
+                    field("causality"),
+                    format!(
+                        "target {:?} is a{} {:?}",
+                        v.target,
+                        if v.target.causality() == DeclaredCausality::Input {
+                            "n"
+                        } else {
+                            ""
+                        },
+                        v.target.causality()
+                    )
+                    .to_lowercase(),
+                ));
+            }
+            for (name, x) in [("min", v.min), ("max", v.max)] {
+                if x.is_some_and(Real::is_nan) {
+                    return Err(invalid(field(name), "must be a number"));
+                }
+            }
+            let (lo, hi) = v.range();
+            if lo > hi {
+                return Err(invalid(
+                    field("max"),
+                    format!("the range [{lo}, {hi}] is empty (within the target's physical range)"),
+                ));
+            }
+            let value = match v.causality {
+                DeclaredCausality::Input => {
+                    if v.tunable {
+                        return Err(invalid(field("tunable"), "applies to parameters only"));
+                    }
+                    v.start.unwrap_or(0.0)
+                }
+                DeclaredCausality::Parameter => {
+                    if v.start.is_some() {
+                        return Err(invalid(
+                            field("start"),
+                            "a parameter starts at the scene's value of its target; set that instead",
+                        ));
+                    }
+                    v.target.scene_value(self).unwrap_or(0.0)
+                }
+            };
+            if !(value.is_finite() && lo <= value && value <= hi) {
+                return Err(invalid(
+                    field("start"),
+                    format!("start value {value} is outside [{lo}, {hi}]"),
+                ));
+            }
+        }
         Ok(())
     }
 }

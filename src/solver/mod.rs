@@ -224,6 +224,8 @@ pub struct Solver {
     since_reorder: u64,
     /// A neighbour-list overflow seen during the current step: (index, neighbour count).
     step_overflow: Option<(usize, usize)>,
+    /// Size of the last completed step.
+    last_dt: Real,
 }
 
 impl Solver {
@@ -270,6 +272,7 @@ impl Solver {
             stats: SolverStats::default(),
             since_reorder: 0,
             step_overflow: None,
+            last_dt: 0.0,
         };
         s.reorder();
         s.evaluate_rates();
@@ -300,6 +303,45 @@ impl Solver {
     /// [`StepError::Unstable`] can change them, or the step size, and go on).
     pub fn guard_limits_mut(&mut self) -> &mut GuardLimits {
         &mut self.guards
+    }
+
+    /// Sets the kinematic viscosity ν between steps (a tunable scene parameter): the viscous term and
+    /// the viscous time-step limit follow it, and the laminar-viscosity pass exists only while ν > 0.
+    pub fn set_viscosity(&mut self, nu: Real) {
+        self.config.fluid.nu = nu;
+        self.config.pipeline.terms.viscosity = nu > 0.0;
+    }
+
+    /// Sets the speed of sound c0 between steps (a tunable scene parameter): the equation of state
+    /// (spec §2), the acoustic time-step limit and the |u| < c0 guard follow it.
+    pub fn set_sound_speed(&mut self, c0: Real) {
+        self.config.fluid.c0 = c0;
+        self.guards.c0 = c0;
+    }
+
+    /// Sets the uniform body force per unit mass (gravity plus declared force inputs) between steps;
+    /// the body-force pass exists only while it is non-zero.
+    pub fn set_body_force(&mut self, f: Vector) {
+        self.config.pipeline.terms.body_force = (f != Vector::zeros()).then_some(f);
+    }
+
+    /// Sets the density-deviation guard |ρ/ρ0 − 1| ≤ limit between steps.
+    pub fn set_max_density_deviation(&mut self, limit: Real) {
+        self.config.max_density_deviation = limit;
+        self.guards.max_density_deviation = limit;
+    }
+
+    /// The size of the last completed step (0 before the first).
+    pub fn last_dt(&self) -> Real {
+        self.last_dt
+    }
+
+    /// Copies the state into `out`, reusing its buffers (no allocation once `out` has the size).
+    pub fn save_into(&self, out: &mut SolverState) {
+        out.particles.clone_from(&self.particles);
+        out.time = self.time;
+        out.steps = self.steps;
+        out.since_reorder = self.since_reorder;
     }
 
     /// A copy of the state, for [`Self::restore`] (in-memory save points, rollbacks, checkpoints).
@@ -617,6 +659,7 @@ impl Solver {
             });
         }
         self.time += dt;
+        self.last_dt = dt;
         self.steps += 1;
         self.since_reorder += 1;
         if self.since_reorder >= self.config.reorder_interval {

@@ -6,7 +6,7 @@ use crate::math::{Real, Vector};
 ///
 /// `acc` and `drho` hold the rates of the last right-hand-side evaluation: the time-step force limit
 /// reads them, and the drift–kick–drift leapfrog integrator carries them from one step to the next.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Default, PartialEq)]
 pub struct ParticleSet {
     /// Position r_i.
     pub pos: Vec<Vector>,
@@ -22,6 +22,32 @@ pub struct ParticleSet {
     pub acc: Vec<Vector>,
     /// Dρ_i/Dt at the last evaluation.
     pub drho: Vec<Real>,
+}
+
+impl Clone for ParticleSet {
+    fn clone(&self) -> Self {
+        Self {
+            pos: self.pos.clone(),
+            vel: self.vel.clone(),
+            rho: self.rho.clone(),
+            mass: self.mass.clone(),
+            id: self.id.clone(),
+            acc: self.acc.clone(),
+            drho: self.drho.clone(),
+        }
+    }
+
+    /// Field by field, reusing this set's buffers: no allocation when the sizes match (rollback
+    /// snapshots before every communication step rely on it).
+    fn clone_from(&mut self, source: &Self) {
+        self.pos.clone_from(&source.pos);
+        self.vel.clone_from(&source.vel);
+        self.rho.clone_from(&source.rho);
+        self.mass.clone_from(&source.mass);
+        self.id.clone_from(&source.id);
+        self.acc.clone_from(&source.acc);
+        self.drho.clone_from(&source.drho);
+    }
 }
 
 /// Reusable buffers for [`ParticleSet::permute`], so reordering allocates nothing once warm.

@@ -1,0 +1,326 @@
+//! `sph_cosim.v1.CoSimulation`: each RPC checks its request, finds the session and runs the session
+//! operation on a blocking thread. A session is locked for the whole operation, so two requests for
+//! one session run one after the other (the second waits); requests for different sessions run at
+//! once, their parallel loops sharing the one rayon pool.
+
+use std::panic::AssertUnwindSafe;
+use std::pin::Pin;
+use std::sync::Arc;
+
+use tonic::{Request, Response, Status};
+
+use super::convert;
+use super::proto::{self, co_simulation_server::CoSimulation};
+use super::status::to_status;
+use crate::scene::{apply_overrides, builtin_source, Scene, BUILTIN_SCENES};
+use crate::session::{SessionError, SessionManager, Simulation, StepStatus};
+
+/// The service state: the sessions and the message-size limit that sizes field chunks.
+#[derive(Debug, Clone)]
+pub struct CoSimService {
+    manager: Arc<SessionManager>,
+    max_message_bytes: usize,
+}
+
+impl CoSimService {
+    /// A service over `manager`; field chunks stay under `max_message_bytes`.
+    pub fn new(manager: Arc<SessionManager>, max_message_bytes: usize) -> Self {
+        Self {
+            manager,
+            max_message_bytes,
+        }
+    }
+
+    /// The sessions.
+    pub fn manager(&self) -> &Arc<SessionManager> {
+        &self.manager
+    }
+}
+
+/// Runs `f` on a blocking thread; a panic becomes INTERNAL (the server goes on).
+async fn blocking<T: Send + 'static>(
+    f: impl FnOnce() -> Result<T, SessionError> + Send + 'static,
+) -> Result<T, Status> {
+    match tokio::task::spawn_blocking(move || std::panic::catch_unwind(AssertUnwindSafe(f))).await {
+        Ok(Ok(r)) => r.map_err(to_status),
+        Ok(Err(panic)) => Err(Status::internal(format!(
+            "internal error: {}",
+            panic_text(&panic)
+        ))),
+        Err(e) => Err(Status::internal(format!("internal error: {e}"))),
+    }
+}
+
+fn panic_text(p: &Box<dyn std::any::Any + Send>) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "panic".into())
+}
+
+fn require_id(id: &str) -> Result<(), Status> {
+    if id.is_empty() {
+        Err(Status::invalid_argument("session_id is empty"))
+    } else {
+        Ok(())
+    }
+}
+
+type FieldStream =
+    Pin<Box<dyn tokio_stream::Stream<Item = Result<proto::FieldChunk, Status>> + Send + 'static>>;
+
+#[tonic::async_trait]
+impl CoSimulation for CoSimService {
+    async fn list_scenes(
+        &self,
+        _request: Request<proto::ListScenesRequest>,
+    ) -> Result<Response<proto::ListScenesResponse>, Status> {
+        let mut scenes: Vec<proto::SceneInfo> = BUILTIN_SCENES
+            .iter()
+            .map(|s| proto::SceneInfo {
+                name: s.name.to_string(),
+                description: Scene::from_toml(s.source)
+                    .map(|sc| sc.description)
+                    .unwrap_or_default(),
+            })
+            .collect();
+        scenes.sort_by(|a, b| a.name.cmp(&b.name));
+        Ok(Response::new(proto::ListScenesResponse { scenes }))
+    }
+
+    async fn init(
+        &self,
+        request: Request<proto::InitRequest>,
+    ) -> Result<Response<proto::InitResponse>, Status> {
+        let r = request.into_inner();
+        let source =
+            match (r.scene.is_empty(), r.scene_toml.is_empty()) {
+                (false, true) => builtin_source(&r.scene)
+                    .map_err(|e| Status::invalid_argument(format!("scene: {e}")))?
+                    .to_string(),
+                (true, false) => r.scene_toml,
+                (false, false) => {
+                    return Err(Status::invalid_argument(
+                        "give exactly one of `scene` and `scene_toml`, not both",
+                    ))
+                }
+                (true, true) => return Err(Status::invalid_argument(
+                    "give exactly one of `scene` (a built-in name) and `scene_toml` (inline TOML)",
+                )),
+            };
+        let source = apply_overrides(&source, &r.overrides)
+            .map_err(|e| Status::invalid_argument(format!("overrides: {e}")))?;
+        let mut parameters: Vec<(String, f64)> = r.parameters.into_iter().collect();
+        parameters.sort_by(|a, b| a.0.cmp(&b.0));
+        self.manager.check_capacity().map_err(to_status)?;
+        let manager = self.manager.clone();
+        let reply = blocking(move || {
+            let sim = Simulation::new(&source, &parameters, manager.particle_budget())?;
+            let reply = proto::InitResponse {
+                session_id: String::new(),
+                model: Some(convert::model(sim.variables())),
+                time: sim.time(),
+                suggested_step: sim.suggested_step(),
+                passes: sim.passes().into_iter().map(String::from).collect(),
+                fluid_particles: sim.fluid_particles() as u64,
+                ghost_particles: 0,
+            };
+            let session_id = manager.insert(sim)?;
+            Ok(proto::InitResponse {
+                session_id,
+                ..reply
+            })
+        })
+        .await?;
+        Ok(Response::new(reply))
+    }
+
+    async fn step(
+        &self,
+        request: Request<proto::StepRequest>,
+    ) -> Result<Response<proto::StepResponse>, Status> {
+        let r = request.into_inner();
+        require_id(&r.session_id)?;
+        let entry = self.manager.get(&r.session_id).map_err(to_status)?;
+        let max_substeps = self.manager.limits().max_substeps_per_step;
+        let inputs = convert::pairs(&r.inputs);
+        let reply = blocking(move || {
+            let mut sim = entry.lock();
+            let run = std::panic::catch_unwind(AssertUnwindSafe(|| {
+                sim.step(r.current_time, r.step_size, &inputs, max_substeps)
+            }));
+            let outcome = match run {
+                Ok(result) => result?,
+                Err(panic) => {
+                    let why = panic_text(&panic);
+                    sim.mark_broken(why.clone());
+                    return Ok(proto::StepResponse {
+                        status: proto::StepStatus::Error as i32,
+                        message: format!(
+                            "internal error inside the step ({why}); the session is unusable, terminate it"
+                        ),
+                        time: sim.time(),
+                        ..Default::default()
+                    });
+                }
+            };
+            let status = match outcome.status {
+                StepStatus::Ok => proto::StepStatus::Ok,
+                StepStatus::Discard => proto::StepStatus::Discard,
+            };
+            Ok(proto::StepResponse {
+                status: status as i32,
+                message: outcome.message,
+                time: sim.time(),
+                outputs: convert::values(&sim.outputs()),
+                bodies: Vec::new(),
+                substeps: outcome.substeps,
+                wall_seconds: outcome.wall_seconds,
+                diagnostics: Some(convert::diagnostics(&outcome.diagnostics)),
+            })
+        })
+        .await?;
+        Ok(Response::new(reply))
+    }
+
+    async fn get_forces(
+        &self,
+        request: Request<proto::GetForcesRequest>,
+    ) -> Result<Response<proto::GetForcesResponse>, Status> {
+        let r = request.into_inner();
+        require_id(&r.session_id)?;
+        let entry = self.manager.get(&r.session_id).map_err(to_status)?;
+        let reply = blocking(move || {
+            let sim = entry.lock();
+            if !r.body.is_empty() {
+                return Err(SessionError::NotFound(format!(
+                    "scene `{}` has no body named `{}` (it has no bodies)",
+                    sim.scene().name,
+                    r.body
+                )));
+            }
+            Ok(proto::GetForcesResponse {
+                time: sim.time(),
+                bodies: Vec::new(),
+            })
+        })
+        .await?;
+        Ok(Response::new(reply))
+    }
+
+    async fn get_variables(
+        &self,
+        request: Request<proto::GetVariablesRequest>,
+    ) -> Result<Response<proto::GetVariablesResponse>, Status> {
+        let r = request.into_inner();
+        require_id(&r.session_id)?;
+        let entry = self.manager.get(&r.session_id).map_err(to_status)?;
+        let reply = blocking(move || {
+            let sim = entry.lock();
+            Ok(proto::GetVariablesResponse {
+                time: sim.time(),
+                values: convert::values(&sim.get(&r.value_references)?),
+            })
+        })
+        .await?;
+        Ok(Response::new(reply))
+    }
+
+    async fn set_variables(
+        &self,
+        request: Request<proto::SetVariablesRequest>,
+    ) -> Result<Response<proto::SetVariablesResponse>, Status> {
+        let r = request.into_inner();
+        require_id(&r.session_id)?;
+        let entry = self.manager.get(&r.session_id).map_err(to_status)?;
+        let values = convert::pairs(&r.values);
+        blocking(move || entry.lock().set(&values)).await?;
+        Ok(Response::new(proto::SetVariablesResponse {}))
+    }
+
+    async fn save_state(
+        &self,
+        request: Request<proto::SaveStateRequest>,
+    ) -> Result<Response<proto::SaveStateResponse>, Status> {
+        let r = request.into_inner();
+        require_id(&r.session_id)?;
+        let entry = self.manager.get(&r.session_id).map_err(to_status)?;
+        let max = self.manager.limits().max_saved_states;
+        let state_id = blocking(move || entry.lock().save(max)).await?;
+        Ok(Response::new(proto::SaveStateResponse { state_id }))
+    }
+
+    async fn restore_state(
+        &self,
+        request: Request<proto::RestoreStateRequest>,
+    ) -> Result<Response<proto::RestoreStateResponse>, Status> {
+        let r = request.into_inner();
+        require_id(&r.session_id)?;
+        let entry = self.manager.get(&r.session_id).map_err(to_status)?;
+        let time = blocking(move || entry.lock().restore(&r.state_id)).await?;
+        Ok(Response::new(proto::RestoreStateResponse { time }))
+    }
+
+    async fn export_state(
+        &self,
+        request: Request<proto::ExportStateRequest>,
+    ) -> Result<Response<proto::ExportStateResponse>, Status> {
+        let r = request.into_inner();
+        require_id(&r.session_id)?;
+        let entry = self.manager.get(&r.session_id).map_err(to_status)?;
+        let state = blocking(move || Ok(entry.lock().export())).await?;
+        Ok(Response::new(proto::ExportStateResponse { state }))
+    }
+
+    async fn import_state(
+        &self,
+        request: Request<proto::ImportStateRequest>,
+    ) -> Result<Response<proto::ImportStateResponse>, Status> {
+        let r = request.into_inner();
+        self.manager.check_capacity().map_err(to_status)?;
+        let manager = self.manager.clone();
+        let reply = blocking(move || {
+            let sim = Simulation::import(&r.state, manager.particle_budget())?;
+            let time = sim.time();
+            let model = Some(convert::model(sim.variables()));
+            let session_id = manager.insert(sim)?;
+            Ok(proto::ImportStateResponse {
+                session_id,
+                time,
+                model,
+            })
+        })
+        .await?;
+        Ok(Response::new(reply))
+    }
+
+    type GetFieldsStream = FieldStream;
+
+    async fn get_fields(
+        &self,
+        request: Request<proto::GetFieldsRequest>,
+    ) -> Result<Response<Self::GetFieldsStream>, Status> {
+        let r = request.into_inner();
+        require_id(&r.session_id)?;
+        let entry = self.manager.get(&r.session_id).map_err(to_status)?;
+        let per_chunk = convert::chunk_particles(self.max_message_bytes.min(4 << 20) / 2);
+        let chunks = blocking(move || {
+            let sim = entry.lock();
+            let fields = sim.fields(&r.fields, r.stride as usize)?;
+            Ok(convert::field_chunks(sim.time(), &fields, per_chunk))
+        })
+        .await?;
+        let stream = tokio_stream::iter(chunks.into_iter().map(Ok));
+        Ok(Response::new(Box::pin(stream)))
+    }
+
+    async fn terminate(
+        &self,
+        request: Request<proto::TerminateRequest>,
+    ) -> Result<Response<proto::TerminateResponse>, Status> {
+        let r = request.into_inner();
+        require_id(&r.session_id)?;
+        self.manager.remove(&r.session_id).map_err(to_status)?;
+        Ok(Response::new(proto::TerminateResponse {}))
+    }
+}

@@ -1,0 +1,122 @@
+//! The server loop: CoSimulation + grpc.health.v1 + reflection on one listener, token auth on every
+//! call, request-size and session limits, idle-session expiry, graceful shutdown.
+
+use std::future::Future;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use tokio::net::TcpListener;
+use tokio_stream::wrappers::TcpListenerStream;
+use tonic::service::interceptor::InterceptedService;
+use tonic::transport::Server;
+
+use super::auth::TokenAuth;
+use super::cosim::CoSimService;
+use super::proto::co_simulation_server::CoSimulationServer;
+use super::proto::FILE_DESCRIPTOR_SET;
+use super::status::oversized_request_to_resource_exhausted;
+use crate::session::{Limits, SessionManager};
+
+/// Everything `serve` needs besides the listener.
+#[derive(Debug, Clone)]
+pub struct ServerOptions {
+    /// Session limits.
+    pub limits: Limits,
+    /// Largest request message accepted (larger: RESOURCE_EXHAUSTED); also sizes field chunks.
+    pub max_request_bytes: usize,
+    /// Authentication.
+    pub auth: TokenAuth,
+}
+
+impl Default for ServerOptions {
+    fn default() -> Self {
+        Self {
+            limits: Limits::default(),
+            max_request_bytes: 256 << 20,
+            auth: TokenAuth::default(),
+        }
+    }
+}
+
+/// Largest response message (an exported state of a large session can be big; clients choose
+/// what they accept).
+const MAX_RESPONSE_BYTES: usize = 2 << 30;
+
+/// Serves on `listener` until `shutdown` completes, then stops accepting calls and lets the calls in
+/// flight finish.
+pub async fn serve(
+    listener: TcpListener,
+    options: ServerOptions,
+    shutdown: impl Future<Output = ()> + Send,
+) -> Result<(), tonic::transport::Error> {
+    let manager = Arc::new(SessionManager::new(options.limits.clone()));
+    let service = CoSimService::new(manager.clone(), options.max_request_bytes);
+
+    let (health_reporter, health) = tonic_health::server::health_reporter();
+    health_reporter
+        .set_serving::<CoSimulationServer<CoSimService>>()
+        .await;
+    let reflection = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1();
+
+    let expiry = tokio::spawn(expire_idle_sessions(manager.clone()));
+
+    let auth = options.auth.clone();
+    let check = move |req| auth.check(req);
+    let cosim = CoSimulationServer::new(service)
+        .max_decoding_message_size(options.max_request_bytes)
+        .max_encoding_message_size(MAX_RESPONSE_BYTES);
+    let mut router = Server::builder()
+        .layer(tower::util::MapResponseLayer::new(
+            oversized_request_to_resource_exhausted,
+        ))
+        .add_service(InterceptedService::new(cosim, check.clone()))
+        .add_service(InterceptedService::new(health, check.clone()));
+    match reflection {
+        Ok(r) => router = router.add_service(InterceptedService::new(r, check)),
+        Err(e) => eprintln!("warning: server reflection is off: {e}"),
+    }
+    let result = router
+        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
+        .await;
+    expiry.abort();
+    result
+}
+
+/// Every few seconds, terminates sessions idle longer than the limit.
+async fn expire_idle_sessions(manager: Arc<SessionManager>) {
+    let idle = manager.limits().idle_timeout;
+    let period = (idle / 4).clamp(Duration::from_millis(50), Duration::from_secs(10));
+    let mut tick = tokio::time::interval(period);
+    loop {
+        tick.tick().await;
+        for id in manager.expire_idle(Instant::now()) {
+            eprintln!("session {id} expired after {idle:?} idle");
+        }
+    }
+}
+
+/// Completes on SIGINT or SIGTERM (Unix), or Ctrl-C elsewhere.
+pub async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}

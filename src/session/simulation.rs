@@ -1,0 +1,637 @@
+//! One simulation as a co-simulation unit: scene + solver + variables + snapshots (DESIGN layer 5).
+//!
+//! A communication step `step(t, h, inputs)` checks everything before touching the state: `t` must be
+//! the session time bit for bit, `h` finite and > 0, every input an INPUT variable with a finite value
+//! in [min, max]. Then the inputs are applied, the solver sub-steps with its stable time step to exactly
+//! t + h, and on a guard failure the whole communication step is undone: particles, clock and inputs
+//! are back at t, bit for bit, and the outcome is [`StepOutcome::Discard`] with the diagnostic.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use super::snapshot::{self, ExportedState};
+use super::variables::{Binding, Causality, EngineOutput, Variable, VariableTable};
+use super::SessionError;
+use crate::math::{Real, Vector};
+use crate::scene::{Scene, VariableTarget};
+use crate::solver::{Solver, SolverState, StepError};
+use crate::sph::eos;
+
+/// Particle field names [`Simulation::fields`] knows, in their fixed order.
+pub const FIELD_NAMES: &[&str] = &["x", "y", "u", "v", "pressure", "density", "kind"];
+
+/// The fluid's health after a step.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StepDiagnostics {
+    /// max |u| / c0.
+    pub max_speed_over_c0: Real,
+    /// max |ρ/ρ0 − 1|.
+    pub max_density_deviation: Real,
+    /// ½ Σ m |u|².
+    pub kinetic_energy: Real,
+    /// max |u|.
+    pub max_speed: Real,
+    /// Size of the last solver sub-step.
+    pub time_step: Real,
+    /// Free-surface particles at the last detection.
+    pub free_surface_particles: u64,
+    /// The guard that tripped (DISCARD), empty otherwise.
+    pub guard: String,
+}
+
+/// Whether a communication step completed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepStatus {
+    /// Completed; the session is at t + h.
+    Ok,
+    /// A guard tripped; the session is back at t.
+    Discard,
+}
+
+/// The result of a communication step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepOutcome {
+    /// OK or DISCARD.
+    pub status: StepStatus,
+    /// The diagnostic of a DISCARD (empty on OK).
+    pub message: String,
+    /// Solver sub-steps completed (on DISCARD: before the failure, all undone).
+    pub substeps: u64,
+    /// Wall seconds spent.
+    pub wall_seconds: Real,
+    /// Diagnostics at the session's time after the call.
+    pub diagnostics: StepDiagnostics,
+}
+
+/// Requested particle fields, in particle-id order, every `stride`-th particle.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FieldArrays {
+    /// Number of particles sent.
+    pub count: usize,
+    /// Positions x (m), if requested.
+    pub x: Vec<Real>,
+    /// Positions y (m), if requested.
+    pub y: Vec<Real>,
+    /// Velocities x (m/s), if requested.
+    pub u: Vec<Real>,
+    /// Velocities y (m/s), if requested.
+    pub v: Vec<Real>,
+    /// Pressure from the equation of state (Pa), if requested.
+    pub pressure: Vec<Real>,
+    /// Density (kg/m³), if requested.
+    pub density: Vec<Real>,
+    /// Particle kind codes (0 fluid), if requested.
+    pub kind: Vec<u32>,
+}
+
+#[derive(Debug, Clone)]
+struct SavedState {
+    solver: SolverState,
+    values: Vec<Real>,
+}
+
+/// A scene running as a co-simulation unit.
+#[derive(Debug)]
+pub struct Simulation {
+    /// The scene TOML (overrides applied, `Init` parameters not: they are in `values`).
+    source: String,
+    scene: Scene,
+    variables: VariableTable,
+    /// Current value of every variable (outputs: refreshed after each step).
+    values: Vec<Real>,
+    gravity: Vector,
+    solver: Solver,
+    /// The state at the start of the current communication step (buffers reused).
+    rollback: SolverState,
+    saved: BTreeMap<u64, SavedState>,
+    next_state: u64,
+    /// Set when a step failed in a way that leaves the state unknown; every later step is refused.
+    broken: Option<String>,
+}
+
+impl Simulation {
+    /// Builds a simulation from scene TOML and `Init` parameter overrides by name. Each override must
+    /// name a PARAMETER variable and lie within its range (INVALID_ARGUMENT otherwise). A scene with
+    /// more than `max_particles` fluid particles is RESOURCE_EXHAUSTED (checked before the solver is
+    /// built).
+    pub fn new(
+        source: &str,
+        parameters: &[(String, Real)],
+        max_particles: u64,
+    ) -> Result<Self, SessionError> {
+        let mut scene = Scene::from_toml(source)?;
+        let declared = VariableTable::for_scene(&scene);
+        for (name, value) in parameters {
+            let var = declared.by_name(name).ok_or_else(|| {
+                SessionError::InvalidArgument(format!(
+                    "parameters: `{name}` is not a variable of scene `{}` (its parameters: {})",
+                    scene.name,
+                    names_of(&declared, Causality::Parameter)
+                ))
+            })?;
+            if var.causality != Causality::Parameter {
+                return Err(SessionError::InvalidArgument(format!(
+                    "parameters: `{name}` is an {}, not a parameter",
+                    causality_name(var.causality)
+                )));
+            }
+            declared
+                .check_value(var, *value)
+                .map_err(|m| SessionError::InvalidArgument(format!("parameters: {m}")))?;
+            if let Binding::Declared(t) = var.binding {
+                t.apply_to_scene(&mut scene, *value);
+            }
+        }
+        if !parameters.is_empty() {
+            scene.validate()?;
+        }
+        let particles = scene.particles();
+        if particles.len() as u64 > max_particles {
+            return Err(SessionError::ResourceExhausted(format!(
+                "scene `{}` has {} fluid particles, above this server's limit of {max_particles} per session",
+                scene.name,
+                particles.len()
+            )));
+        }
+        let solver = Solver::new(scene.solver_config(), particles)
+            .map_err(|e| SessionError::InvalidArgument(format!("scene: {e}")))?;
+        let variables = VariableTable::for_scene(&scene);
+        let values = variables.all().iter().map(|v| v.start).collect();
+        let gravity = Vector::new(scene.fluid.gravity[0], scene.fluid.gravity[1]);
+        let rollback = solver.state();
+        let mut sim = Self {
+            source: source.to_string(),
+            scene,
+            variables,
+            values,
+            gravity,
+            solver,
+            rollback,
+            saved: BTreeMap::new(),
+            next_state: 1,
+            broken: None,
+        };
+        sim.apply_all();
+        sim.refresh_outputs();
+        let outputs: Vec<Real> = sim.values.clone();
+        for (v, x) in sim.variables.vars_mut().iter_mut().zip(outputs) {
+            if v.causality == Causality::Output {
+                v.start = x;
+            }
+        }
+        Ok(sim)
+    }
+
+    /// The scene (with `Init` parameters applied).
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// The variables.
+    pub fn variables(&self) -> &VariableTable {
+        &self.variables
+    }
+
+    /// Session time.
+    pub fn time(&self) -> Real {
+        self.solver.time()
+    }
+
+    /// Fluid particles.
+    pub fn fluid_particles(&self) -> usize {
+        self.solver.particles().len()
+    }
+
+    /// The active solver passes, in order.
+    pub fn passes(&self) -> Vec<&'static str> {
+        self.solver.pipeline().pass_names()
+    }
+
+    /// The solver, read-only (benchmarks, diagnostics).
+    pub fn solver(&self) -> &Solver {
+        &self.solver
+    }
+
+    /// A suggested communication step: about ten stable solver steps, rounded down to 1, 2 or 5
+    /// times a power of ten.
+    pub fn suggested_step(&self) -> Real {
+        let (dt, _) = self.solver.stable_dt();
+        let target = 10.0 * dt;
+        let decade = Real::powi(10.0, target.log10().floor() as i32);
+        let mantissa = target / decade;
+        let m = if mantissa >= 5.0 {
+            5.0
+        } else if mantissa >= 2.0 {
+            2.0
+        } else {
+            1.0
+        };
+        m * decade
+    }
+
+    /// One communication step from `current_time` to `current_time + step_size` with `inputs`
+    /// (value reference, value) applied from its start. Refuses bad requests without changing
+    /// anything; undoes the whole step on a numerical failure (DISCARD). `max_substeps` bounds the
+    /// work of one call (RESOURCE_EXHAUSTED when the step would need more).
+    pub fn step(
+        &mut self,
+        current_time: Real,
+        step_size: Real,
+        inputs: &[(u32, Real)],
+        max_substeps: u64,
+    ) -> Result<StepOutcome, SessionError> {
+        if let Some(why) = &self.broken {
+            return Err(SessionError::FailedPrecondition(format!(
+                "the session is unusable after an internal error ({why}); terminate it"
+            )));
+        }
+        let now = self.time();
+        if current_time.to_bits() != now.to_bits() {
+            return Err(SessionError::FailedPrecondition(format!(
+                "current_time {current_time:?} is not the session time {now:?}"
+            )));
+        }
+        if !(step_size.is_finite() && step_size > 0.0) {
+            return Err(SessionError::InvalidArgument(format!(
+                "step_size {step_size} must be finite and > 0"
+            )));
+        }
+        let t_end = now + step_size;
+        if t_end <= now {
+            return Err(SessionError::InvalidArgument(format!(
+                "step_size {step_size:e} is too small to advance the time {now:?} in double precision"
+            )));
+        }
+        self.check_writes(inputs, |v| match v.causality {
+            Causality::Input => Ok(()),
+            c => Err(format!(
+                "inputs: `{}` (value reference {}) is an {}, not an input",
+                v.name,
+                v.value_reference,
+                causality_name(c)
+            )),
+        })?;
+        let (stable, _) = self.solver.stable_dt();
+        let estimate = (step_size / stable).ceil();
+        if estimate > max_substeps as Real {
+            return Err(SessionError::ResourceExhausted(format!(
+                "step_size {step_size:e} needs about {estimate:.0} solver steps of {stable:.3e} s, \
+                 above this server's limit of {max_substeps} per call"
+            )));
+        }
+
+        let start = Instant::now();
+        self.solver.save_into(&mut self.rollback);
+        let saved_values: Vec<Real> = self.values.clone();
+        for &(vr, x) in inputs {
+            self.values[vr as usize] = x;
+        }
+        self.apply_all();
+        let mut substeps = 0u64;
+        let result = self.solver.advance_to(t_end, |_| substeps += 1);
+        let outcome = match result {
+            Ok(_) => {
+                self.refresh_outputs();
+                StepOutcome {
+                    status: StepStatus::Ok,
+                    message: String::new(),
+                    substeps,
+                    wall_seconds: start.elapsed().as_secs_f64(),
+                    diagnostics: self.diagnostics(),
+                }
+            }
+            Err(e) => {
+                let guard = match &e {
+                    StepError::Unstable { quantity, .. } => quantity.name().to_string(),
+                    StepError::BadTimeStep { .. } => "time_step".to_string(),
+                };
+                let message = format!(
+                    "step from t = {now:?} by {step_size:e} discarded after {substeps} of its solver steps: {e}; \
+                     the session is back at t = {now:?}"
+                );
+                self.values = saved_values;
+                self.apply_all();
+                let restored = self.solver.restore(&self.rollback);
+                if let Err(err) = restored {
+                    self.broken = Some(err.to_string());
+                    return Err(SessionError::Internal(format!(
+                        "rollback failed after `{e}`: {err}"
+                    )));
+                }
+                self.refresh_outputs();
+                let mut diagnostics = self.diagnostics();
+                diagnostics.guard = guard;
+                StepOutcome {
+                    status: StepStatus::Discard,
+                    message,
+                    substeps,
+                    wall_seconds: start.elapsed().as_secs_f64(),
+                    diagnostics,
+                }
+            }
+        };
+        Ok(outcome)
+    }
+
+    /// Marks the session unusable (after a fault outside the engine's guards, e.g. a panic).
+    pub fn mark_broken(&mut self, why: String) {
+        self.broken = Some(why);
+    }
+
+    /// Values of all OUTPUT variables, in value-reference order.
+    pub fn outputs(&self) -> Vec<(u32, Real)> {
+        self.variables
+            .all()
+            .iter()
+            .filter(|v| v.causality == Causality::Output)
+            .map(|v| (v.value_reference, self.values[v.value_reference as usize]))
+            .collect()
+    }
+
+    /// Values by value reference (all variables when `vrs` is empty).
+    pub fn get(&self, vrs: &[u32]) -> Result<Vec<(u32, Real)>, SessionError> {
+        if vrs.is_empty() {
+            return Ok(self
+                .variables
+                .all()
+                .iter()
+                .map(|v| (v.value_reference, self.values[v.value_reference as usize]))
+                .collect());
+        }
+        vrs.iter()
+            .map(|&vr| {
+                self.variables
+                    .get(vr)
+                    .map(|v| (vr, self.values[v.value_reference as usize]))
+                    .ok_or_else(|| self.unknown_reference(vr))
+            })
+            .collect()
+    }
+
+    /// Writes inputs and tunable parameters, all or nothing. Inputs apply from the start of the next
+    /// step; parameters at once.
+    pub fn set(&mut self, values: &[(u32, Real)]) -> Result<(), SessionError> {
+        self.check_writes(values, |v| match v.causality {
+            Causality::Input => Ok(()),
+            Causality::Parameter if v.tunable => Ok(()),
+            Causality::Parameter => Err(format!(
+                "`{}` (value reference {}) is a parameter fixed at Init; scene `{}` does not allow changing it",
+                v.name, v.value_reference, self.scene.name
+            )),
+            Causality::Output => Err(format!(
+                "`{}` (value reference {}) is an output and cannot be set",
+                v.name, v.value_reference
+            )),
+        })?;
+        for &(vr, x) in values {
+            self.values[vr as usize] = x;
+        }
+        self.apply_all();
+        Ok(())
+    }
+
+    /// Saves the state in memory (at most `max_saved` per session) and returns its id.
+    pub fn save(&mut self, max_saved: usize) -> Result<String, SessionError> {
+        if self.saved.len() >= max_saved {
+            return Err(SessionError::ResourceExhausted(format!(
+                "the session holds {} saved states, this server's limit; restore or terminate to free them",
+                self.saved.len()
+            )));
+        }
+        let id = self.next_state;
+        self.next_state += 1;
+        self.saved.insert(
+            id,
+            SavedState {
+                solver: self.solver.state(),
+                values: self.values.clone(),
+            },
+        );
+        Ok(format!("state-{id}"))
+    }
+
+    /// Restores a state saved on this session; returns the time it holds.
+    pub fn restore(&mut self, state_id: &str) -> Result<Real, SessionError> {
+        let saved = state_id
+            .strip_prefix("state-")
+            .and_then(|k| k.parse::<u64>().ok())
+            .and_then(|k| self.saved.get(&k))
+            .ok_or_else(|| {
+                SessionError::NotFound(format!("no saved state `{state_id}` in this session"))
+            })?;
+        let (solver, values) = (saved.solver.clone(), saved.values.clone());
+        self.solver
+            .restore(&solver)
+            .map_err(|e| SessionError::Internal(format!("restore: {e}")))?;
+        self.values = values;
+        self.apply_all();
+        self.refresh_outputs();
+        self.broken = None;
+        Ok(self.time())
+    }
+
+    /// The whole state as versioned bytes ([`snapshot`]).
+    pub fn export(&self) -> Vec<u8> {
+        let values = self
+            .variables
+            .all()
+            .iter()
+            .filter(|v| v.causality != Causality::Output)
+            .map(|v| (v.value_reference, self.values[v.value_reference as usize]))
+            .collect();
+        snapshot::encode(&ExportedState {
+            producer: format!("{} {}", env!("CARGO_PKG_NAME"), env!("CARGO_PKG_VERSION")),
+            scene: self.source.clone(),
+            values,
+            solver: self.solver.state(),
+        })
+    }
+
+    /// A new simulation from bytes made by [`Self::export`]; it continues bit for bit.
+    pub fn import(bytes: &[u8], max_particles: u64) -> Result<Self, SessionError> {
+        let state = snapshot::decode(bytes)
+            .map_err(|e| SessionError::InvalidArgument(format!("state: {e}")))?;
+        let probe = Scene::from_toml(&state.scene)
+            .map_err(|e| SessionError::InvalidArgument(format!("state: its scene: {e}")))?;
+        let table = VariableTable::for_scene(&probe);
+        let mut parameters = Vec::new();
+        let mut inputs = Vec::new();
+        for &(vr, x) in &state.values {
+            let v = table.get(vr).ok_or_else(|| {
+                SessionError::InvalidArgument(format!(
+                    "state: value reference {vr} is not a variable of its scene"
+                ))
+            })?;
+            match v.causality {
+                Causality::Parameter => parameters.push((v.name.clone(), x)),
+                Causality::Input => inputs.push((vr, x)),
+                Causality::Output => {
+                    return Err(SessionError::InvalidArgument(format!(
+                        "state: holds a value for the output `{}`",
+                        v.name
+                    )))
+                }
+            }
+        }
+        let mut sim = Self::new(&state.scene, &parameters, max_particles)?;
+        if state.solver.particles.len() != sim.fluid_particles() {
+            return Err(SessionError::InvalidArgument(format!(
+                "state: holds {} particles but its scene makes {}",
+                state.solver.particles.len(),
+                sim.fluid_particles()
+            )));
+        }
+        sim.check_writes(&inputs, |_| Ok(()))
+            .map_err(|e| SessionError::InvalidArgument(format!("state: {e}")))?;
+        for (vr, x) in inputs {
+            sim.values[vr as usize] = x;
+        }
+        sim.solver
+            .restore(&state.solver)
+            .map_err(|e| SessionError::InvalidArgument(format!("state: {e}")))?;
+        sim.apply_all();
+        sim.refresh_outputs();
+        Ok(sim)
+    }
+
+    /// Diagnostics now.
+    pub fn diagnostics(&self) -> StepDiagnostics {
+        let d = self.solver.diagnostics();
+        StepDiagnostics {
+            max_speed_over_c0: d.max_speed / self.solver.config().fluid.c0,
+            max_density_deviation: d.max_density_deviation,
+            kinetic_energy: d.kinetic_energy,
+            max_speed: d.max_speed,
+            time_step: self.solver.last_dt(),
+            free_surface_particles: self.solver.stats().surface_particles,
+            guard: String::new(),
+        }
+    }
+
+    /// Particle fields by name (all of [`FIELD_NAMES`] when `names` is empty), in particle-id order,
+    /// every `stride`-th particle (0 means 1).
+    pub fn fields(&self, names: &[String], stride: usize) -> Result<FieldArrays, SessionError> {
+        if let Some(bad) = names.iter().find(|n| !FIELD_NAMES.contains(&n.as_str())) {
+            return Err(SessionError::InvalidArgument(format!(
+                "fields: unknown field `{bad}` (known: {})",
+                FIELD_NAMES.join(", ")
+            )));
+        }
+        let want = |f: &str| names.is_empty() || names.iter().any(|n| n == f);
+        let p = self.solver.particles();
+        let mut order: Vec<usize> = (0..p.len()).collect();
+        order.sort_unstable_by_key(|&k| p.id[k]);
+        let picked: Vec<usize> = order.into_iter().step_by(stride.max(1)).collect();
+        let fluid = self.solver.config().fluid;
+        let collect = |on: bool, f: &dyn Fn(usize) -> Real| -> Vec<Real> {
+            if on {
+                picked.iter().map(|&k| f(k)).collect()
+            } else {
+                Vec::new()
+            }
+        };
+        Ok(FieldArrays {
+            count: picked.len(),
+            x: collect(want("x"), &|k| p.pos[k].x),
+            y: collect(want("y"), &|k| p.pos[k].y),
+            u: collect(want("u"), &|k| p.vel[k].x),
+            v: collect(want("v"), &|k| p.vel[k].y),
+            pressure: collect(want("pressure"), &|k| eos::pressure(&fluid, p.rho[k])),
+            density: collect(want("density"), &|k| p.rho[k]),
+            kind: if want("kind") {
+                vec![0; picked.len()]
+            } else {
+                Vec::new()
+            },
+        })
+    }
+
+    fn unknown_reference(&self, vr: u32) -> SessionError {
+        SessionError::InvalidArgument(format!(
+            "value reference {vr} is not a variable of this session (it has 0..{})",
+            self.variables.len()
+        ))
+    }
+
+    /// Checks (value reference, value) writes: known, allowed by `allowed`, finite, in range, each
+    /// reference at most once.
+    fn check_writes(
+        &self,
+        writes: &[(u32, Real)],
+        allowed: impl Fn(&Variable) -> Result<(), String>,
+    ) -> Result<(), SessionError> {
+        for (k, &(vr, x)) in writes.iter().enumerate() {
+            let v = self
+                .variables
+                .get(vr)
+                .ok_or_else(|| self.unknown_reference(vr))?;
+            allowed(v).map_err(SessionError::InvalidArgument)?;
+            self.variables
+                .check_value(v, x)
+                .map_err(SessionError::InvalidArgument)?;
+            if writes[..k].iter().any(|&(o, _)| o == vr) {
+                return Err(SessionError::InvalidArgument(format!(
+                    "`{}` (value reference {vr}) is given twice",
+                    v.name
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// Pushes every parameter and input value into the solver.
+    fn apply_all(&mut self) {
+        let mut force = Vector::zeros();
+        for v in self.variables.all() {
+            let x = self.values[v.value_reference as usize];
+            match v.binding {
+                Binding::Declared(VariableTarget::Viscosity) => self.solver.set_viscosity(x),
+                Binding::Declared(VariableTarget::SoundSpeed) => self.solver.set_sound_speed(x),
+                Binding::Declared(VariableTarget::MaxDensityDeviation) => {
+                    self.solver.set_max_density_deviation(x)
+                }
+                Binding::Declared(VariableTarget::BodyForceX) => force.x = x,
+                Binding::Declared(VariableTarget::BodyForceY) => force.y = x,
+                Binding::Output(_) => {}
+            }
+        }
+        self.solver.set_body_force(self.gravity + force);
+    }
+
+    fn refresh_outputs(&mut self) {
+        let d = self.solver.diagnostics();
+        let t = self.solver.time();
+        for v in self.variables.all() {
+            if let Binding::Output(o) = v.binding {
+                self.values[v.value_reference as usize] = match o {
+                    EngineOutput::Time => t,
+                    EngineOutput::KineticEnergy => d.kinetic_energy,
+                    EngineOutput::MaxSpeed => d.max_speed,
+                    EngineOutput::MaxDensityDeviation => d.max_density_deviation,
+                };
+            }
+        }
+    }
+}
+
+fn causality_name(c: Causality) -> &'static str {
+    match c {
+        Causality::Parameter => "parameter",
+        Causality::Input => "input",
+        Causality::Output => "output",
+    }
+}
+
+fn names_of(t: &VariableTable, c: Causality) -> String {
+    let v: Vec<&str> = t
+        .all()
+        .iter()
+        .filter(|v| v.causality == c)
+        .map(|v| v.name.as_str())
+        .collect();
+    if v.is_empty() {
+        "none".into()
+    } else {
+        v.join(", ")
+    }
+}

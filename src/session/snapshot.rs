@@ -1,0 +1,321 @@
+//! The exported state format: versioned, self-checking bytes that hold everything a session needs to
+//! continue bit for bit on any server (the scene source, the values of the parameters and inputs, and
+//! the solver state).
+//!
+//! Layout (all integers and floats little-endian):
+//! ```text
+//! magic        8 bytes  "SPHCOSIM"
+//! version      u32      FORMAT_VERSION
+//! payload_len  u64
+//! payload      payload_len bytes:
+//!   producer   string   crate name and version that wrote it (informative)
+//!   scene      string   the scene TOML the session was built from (overrides applied)
+//!   values     u32 count, then (u32 value reference, f64 value) for every parameter and input
+//!   time       f64      solver time (bits exact)
+//!   steps      u64      completed solver steps
+//!   reorder    u64      steps since the last cell reordering
+//!   n          u64      particles, then per field n entries:
+//!              pos (2 f64), vel (2 f64), rho (f64), mass (f64), id (u32), acc (2 f64), drho (f64)
+//! checksum     u64      FNV-1a 64 of every byte before it
+//! ```
+//! A string is a u32 byte length and UTF-8 bytes. FNV-1a changes its state bijectively with every
+//! byte, so any single corrupted byte changes the checksum.
+
+use crate::math::{Real, Vector};
+use crate::scene::validate::MAX_PARTICLES;
+use crate::solver::SolverState;
+use crate::sph::particles::ParticleSet;
+
+/// First bytes of every exported state.
+pub const MAGIC: &[u8; 8] = b"SPHCOSIM";
+/// The version this build writes and the only one it reads.
+pub const FORMAT_VERSION: u32 = 1;
+const MAX_STRING: usize = 16 << 20;
+
+/// What an exported state holds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExportedState {
+    /// Who wrote it.
+    pub producer: String,
+    /// The scene TOML.
+    pub scene: String,
+    /// (value reference, value) of every parameter and input.
+    pub values: Vec<(u32, Real)>,
+    /// The solver state.
+    pub solver: SolverState,
+}
+
+/// Why bytes are not an exported state.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SnapshotError {
+    /// Not this format at all.
+    #[error("not an sph-cosim state (bad magic bytes)")]
+    Foreign,
+    /// Another version of the format.
+    #[error("state format version {found} is not supported (this server reads version {FORMAT_VERSION})")]
+    Version {
+        /// The version in the bytes.
+        found: u32,
+    },
+    /// Cut short or with a wrong checksum or length.
+    #[error("corrupt state: {0}")]
+    Corrupt(String),
+}
+
+/// FNV-1a, 64 bit.
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+fn put_str(out: &mut Vec<u8>, s: &str) {
+    out.extend_from_slice(&(s.len() as u32).to_le_bytes());
+    out.extend_from_slice(s.as_bytes());
+}
+
+fn put_f64s(out: &mut Vec<u8>, v: impl Iterator<Item = Real>) {
+    for x in v {
+        out.extend_from_slice(&x.to_le_bytes());
+    }
+}
+
+fn put_vectors(out: &mut Vec<u8>, v: &[Vector]) {
+    put_f64s(out, v.iter().flat_map(|p| [p.x, p.y]));
+}
+
+/// Encodes a state.
+pub fn encode(state: &ExportedState) -> Vec<u8> {
+    let p = &state.solver.particles;
+    let n = p.pos.len();
+    let mut payload = Vec::with_capacity(state.scene.len() + 128 + n * 76);
+    put_str(&mut payload, &state.producer);
+    put_str(&mut payload, &state.scene);
+    payload.extend_from_slice(&(state.values.len() as u32).to_le_bytes());
+    for &(vr, x) in &state.values {
+        payload.extend_from_slice(&vr.to_le_bytes());
+        payload.extend_from_slice(&x.to_le_bytes());
+    }
+    payload.extend_from_slice(&state.solver.time.to_le_bytes());
+    payload.extend_from_slice(&state.solver.steps.to_le_bytes());
+    payload.extend_from_slice(&state.solver.since_reorder.to_le_bytes());
+    payload.extend_from_slice(&(n as u64).to_le_bytes());
+    put_vectors(&mut payload, &p.pos);
+    put_vectors(&mut payload, &p.vel);
+    put_f64s(&mut payload, p.rho.iter().copied());
+    put_f64s(&mut payload, p.mass.iter().copied());
+    for id in &p.id {
+        payload.extend_from_slice(&id.to_le_bytes());
+    }
+    put_vectors(&mut payload, &p.acc);
+    put_f64s(&mut payload, p.drho.iter().copied());
+
+    let mut out = Vec::with_capacity(payload.len() + 28);
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&payload);
+    let sum = fnv1a64(&out);
+    out.extend_from_slice(&sum.to_le_bytes());
+    out
+}
+
+struct Reader<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize, what: &str) -> Result<&'a [u8], SnapshotError> {
+        let end = self.at.checked_add(n).filter(|&e| e <= self.bytes.len());
+        let Some(end) = end else {
+            return Err(SnapshotError::Corrupt(format!("cut short in {what}")));
+        };
+        let s = &self.bytes[self.at..end];
+        self.at = end;
+        Ok(s)
+    }
+
+    fn array<const N: usize>(&mut self, what: &str) -> Result<[u8; N], SnapshotError> {
+        let s = self.take(N, what)?;
+        let mut a = [0u8; N];
+        a.copy_from_slice(s);
+        Ok(a)
+    }
+
+    fn u32(&mut self, what: &str) -> Result<u32, SnapshotError> {
+        Ok(u32::from_le_bytes(self.array(what)?))
+    }
+
+    fn u64(&mut self, what: &str) -> Result<u64, SnapshotError> {
+        Ok(u64::from_le_bytes(self.array(what)?))
+    }
+
+    fn f64(&mut self, what: &str) -> Result<Real, SnapshotError> {
+        Ok(Real::from_le_bytes(self.array(what)?))
+    }
+
+    fn string(&mut self, what: &str) -> Result<String, SnapshotError> {
+        let len = self.u32(what)? as usize;
+        if len > MAX_STRING {
+            return Err(SnapshotError::Corrupt(format!(
+                "{what} is {len} bytes long"
+            )));
+        }
+        let s = self.take(len, what)?;
+        String::from_utf8(s.to_vec())
+            .map_err(|_| SnapshotError::Corrupt(format!("{what} is not UTF-8")))
+    }
+
+    fn f64s(&mut self, n: usize, what: &str) -> Result<Vec<Real>, SnapshotError> {
+        (0..n).map(|_| self.f64(what)).collect()
+    }
+
+    fn vectors(&mut self, n: usize, what: &str) -> Result<Vec<Vector>, SnapshotError> {
+        (0..n)
+            .map(|_| Ok(Vector::new(self.f64(what)?, self.f64(what)?)))
+            .collect()
+    }
+}
+
+/// Decodes and checks bytes made by [`encode`].
+pub fn decode(bytes: &[u8]) -> Result<ExportedState, SnapshotError> {
+    if bytes.len() < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
+        return Err(SnapshotError::Foreign);
+    }
+    let mut r = Reader {
+        bytes,
+        at: MAGIC.len(),
+    };
+    let version = r.u32("the version")?;
+    if version != FORMAT_VERSION {
+        return Err(SnapshotError::Version { found: version });
+    }
+    let len = r.u64("the payload length")?;
+    let expected = (MAGIC.len() as u64 + 4 + 8)
+        .checked_add(len)
+        .and_then(|x| x.checked_add(8));
+    if expected != Some(bytes.len() as u64) {
+        return Err(SnapshotError::Corrupt(format!(
+            "{} bytes, but the header announces a payload of {len} bytes",
+            bytes.len()
+        )));
+    }
+    let body_end = bytes.len() - 8;
+    let mut tail = Reader {
+        bytes,
+        at: body_end,
+    };
+    let sum = tail.u64("the checksum")?;
+    if sum != fnv1a64(&bytes[..body_end]) {
+        return Err(SnapshotError::Corrupt("checksum mismatch".into()));
+    }
+    let mut r = Reader {
+        bytes: &bytes[..body_end],
+        at: r.at,
+    };
+    let producer = r.string("the producer")?;
+    let scene = r.string("the scene")?;
+    let nv = r.u32("the value count")? as usize;
+    if nv > 1 << 20 {
+        return Err(SnapshotError::Corrupt(format!("{nv} variable values")));
+    }
+    let values = (0..nv)
+        .map(|_| Ok((r.u32("a value reference")?, r.f64("a value")?)))
+        .collect::<Result<Vec<_>, SnapshotError>>()?;
+    let time = r.f64("the time")?;
+    let steps = r.u64("the step count")?;
+    let since_reorder = r.u64("the reorder counter")?;
+    let n = r.u64("the particle count")?;
+    if n as Real > MAX_PARTICLES || n.saturating_mul(76) > (body_end - r.at) as u64 {
+        return Err(SnapshotError::Corrupt(format!(
+            "{n} particles do not fit the payload"
+        )));
+    }
+    let n = n as usize;
+    let particles = ParticleSet {
+        pos: r.vectors(n, "positions")?,
+        vel: r.vectors(n, "velocities")?,
+        rho: r.f64s(n, "densities")?,
+        mass: r.f64s(n, "masses")?,
+        id: (0..n).map(|_| r.u32("ids")).collect::<Result<_, _>>()?,
+        acc: r.vectors(n, "accelerations")?,
+        drho: r.f64s(n, "density rates")?,
+    };
+    if r.at != body_end {
+        return Err(SnapshotError::Corrupt(format!(
+            "{} bytes left over after the particles",
+            body_end - r.at
+        )));
+    }
+    Ok(ExportedState {
+        producer,
+        scene,
+        values,
+        solver: SolverState {
+            particles,
+            time,
+            steps,
+            since_reorder,
+        },
+    })
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    fn sample() -> ExportedState {
+        let n = 3;
+        let particles = ParticleSet {
+            pos: (0..n).map(|k| Vector::new(k as Real, 0.5)).collect(),
+            vel: vec![Vector::new(0.1, -0.2); n],
+            rho: vec![1.0; n],
+            mass: vec![0.01; n],
+            id: (0..n as u32).collect(),
+            acc: vec![Vector::new(1e-3, 2e-3); n],
+            drho: vec![-0.5; n],
+        };
+        ExportedState {
+            producer: "test".into(),
+            scene: "name = \"x\"".into(),
+            values: vec![(4, 0.01), (6, -1.5)],
+            solver: SolverState {
+                particles,
+                time: 0.1 + 0.2,
+                steps: 7,
+                since_reorder: 3,
+            },
+        }
+    }
+
+    #[test]
+    fn round_trip_is_exact() {
+        let s = sample();
+        assert_eq!(decode(&encode(&s)).unwrap(), s);
+    }
+
+    #[test]
+    fn every_single_byte_corruption_is_rejected() {
+        let bytes = encode(&sample());
+        for k in 0..bytes.len() {
+            let mut b = bytes.clone();
+            b[k] ^= 0x40;
+            assert!(decode(&b).is_err(), "byte {k} flipped was accepted");
+        }
+        for cut in [0, 5, 12, bytes.len() / 2, bytes.len() - 1] {
+            assert!(decode(&bytes[..cut]).is_err());
+        }
+        assert_eq!(
+            decode(b"PK\x03\x04 a zip file"),
+            Err(SnapshotError::Foreign)
+        );
+        let mut v2 = bytes.clone();
+        v2[8] = 2;
+        assert_eq!(decode(&v2), Err(SnapshotError::Version { found: 2 }));
+    }
+}

@@ -1,0 +1,894 @@
+//! The CoSimulation service over real sockets on 127.0.0.1: lifecycle, every refused request with its
+//! code and an unchanged session, DISCARD on a blow-up, concurrency, snapshots, auth, health,
+//! limits, idle expiry.
+
+mod common;
+
+use std::time::Duration;
+
+use common::*;
+use sph_cosim::service::auth::TokenAuth;
+use sph_cosim::service::proto::{self, StepStatus};
+use sph_cosim::service::ServerOptions;
+use sph_cosim::session::Limits;
+use tonic::Code;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn full_lifecycle() {
+    let server = TestServer::start(ServerOptions::default()).await;
+    let mut c = server.client().await;
+
+    let scenes = c
+        .list_scenes(proto::ListScenesRequest {})
+        .await
+        .unwrap()
+        .into_inner()
+        .scenes;
+    let names: Vec<&str> = scenes.iter().map(|s| s.name.as_str()).collect();
+    assert!(names.contains(&"taylor_green") && names.contains(&"elliptical_drop"));
+    assert!(scenes.iter().all(|s| !s.description.is_empty()));
+
+    let s = init(&mut c, tiny_tgv()).await;
+    assert_eq!(s.init.fluid_particles, 144);
+    assert_eq!(s.init.time, 0.0);
+    assert!(s.init.suggested_step > 0.0);
+    assert!(s.init.passes.contains(&"particle_shifting".to_string()));
+    assert!(!s
+        .init
+        .passes
+        .iter()
+        .any(|p| p == "free_surface_detection" || p == "body_force"));
+    for name in [
+        "time",
+        "kinetic_energy",
+        "max_speed",
+        "max_density_deviation",
+    ] {
+        let v = s.model().iter().find(|v| v.name == name).unwrap();
+        assert_eq!(v.causality, proto::Causality::Output as i32, "{name}");
+    }
+    let nu = s.model().iter().find(|v| v.name == "nu").unwrap();
+    assert_eq!(nu.causality, proto::Causality::Parameter as i32);
+    assert_eq!(nu.start, 0.01);
+    let fx = s.vr("force_x");
+
+    // Steps land exactly on the communication points, inputs apply from the step's start.
+    let h = s.init.suggested_step;
+    let mut t = 0.0;
+    let mut last_ke = f64::INFINITY;
+    for k in 0..3 {
+        let r = c
+            .step(step_req(&s, t, h, &[(fx, 0.5 * k as f64)]))
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(r.status, StepStatus::Ok as i32, "{}", r.message);
+        assert_eq!(r.time, t + h);
+        t = r.time;
+        assert!(r.substeps >= 1);
+        assert!(r.wall_seconds > 0.0);
+        assert_eq!(r.outputs.len(), 4);
+        assert_eq!(r.outputs[0].value, t);
+        let d = r.diagnostics.unwrap();
+        assert!(d.max_speed_over_c0 > 0.0 && d.max_speed_over_c0 < 0.2);
+        assert!(d.time_step > 0.0 && d.time_step <= h);
+        assert!(d.guard.is_empty());
+        assert!(r.bodies.is_empty());
+        if k == 0 {
+            assert!(r.outputs[1].value < last_ke);
+        }
+        last_ke = r.outputs[1].value;
+    }
+    let all = c
+        .get_variables(proto::GetVariablesRequest {
+            session_id: s.id.clone(),
+            value_references: vec![],
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(all.time, t);
+    assert_eq!(all.values.len(), s.model().len());
+    assert_eq!(all.values[fx as usize].value, 1.0);
+
+    // A tunable parameter; the next step uses it.
+    c.set_variables(proto::SetVariablesRequest {
+        session_id: s.id.clone(),
+        values: vec![proto::VariableValue {
+            value_reference: s.vr("nu"),
+            value: 0.02,
+        }],
+    })
+    .await
+    .unwrap();
+    let got = c
+        .get_variables(proto::GetVariablesRequest {
+            session_id: s.id.clone(),
+            value_references: vec![s.vr("nu"), 0],
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(got.values[0].value, 0.02);
+    assert_eq!(got.values[1].value, t);
+
+    let forces = c
+        .get_forces(proto::GetForcesRequest {
+            session_id: s.id.clone(),
+            body: String::new(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(forces.time, t);
+    assert!(forces.bodies.is_empty());
+
+    // Fields: all arrays, strided, chunks in order.
+    let mut stream = c
+        .get_fields(proto::GetFieldsRequest {
+            session_id: s.id.clone(),
+            fields: vec![],
+            stride: 2,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut n = 0u64;
+    while let Some(chunk) = stream.message().await.unwrap() {
+        assert_eq!(chunk.offset, n);
+        assert_eq!(chunk.total, 72);
+        for len in [
+            chunk.x.len(),
+            chunk.y.len(),
+            chunk.u.len(),
+            chunk.v.len(),
+            chunk.pressure.len(),
+            chunk.density.len(),
+            chunk.kind.len(),
+        ] {
+            assert_eq!(len as u64, chunk.count);
+        }
+        assert!(chunk.x.iter().all(|x| (0.0..=1.0).contains(x)));
+        assert!(chunk.density.iter().all(|r| (r - 1.0).abs() < 0.05));
+        n += chunk.count;
+    }
+    assert_eq!(n, 72);
+    let mut only_x = c
+        .get_fields(proto::GetFieldsRequest {
+            session_id: s.id.clone(),
+            fields: vec!["x".into()],
+            stride: 0,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let chunk = only_x.message().await.unwrap().unwrap();
+    assert_eq!(chunk.x.len(), 144);
+    assert!(chunk.u.is_empty() && chunk.kind.is_empty());
+
+    c.terminate(proto::TerminateRequest {
+        session_id: s.id.clone(),
+    })
+    .await
+    .unwrap();
+    let e = c.step(step_req(&s, t, h, &[])).await.unwrap_err();
+    assert_eq!(e.code(), Code::NotFound);
+    let e = c
+        .terminate(proto::TerminateRequest {
+            session_id: s.id.clone(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::NotFound);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_bad_request_gets_its_code_and_changes_nothing() {
+    let server = TestServer::start(ServerOptions::default()).await;
+    let mut c = server.client().await;
+    let s = init(&mut c, tiny_tgv()).await;
+    let h = s.init.suggested_step;
+    let r = c
+        .step(step_req(&s, 0.0, h, &[]))
+        .await
+        .unwrap()
+        .into_inner();
+    let t = r.time;
+    let before = fingerprint(&mut c, &s).await;
+    let fx = s.vr("force_x");
+
+    let steps: Vec<(proto::StepRequest, Code, &str)> = vec![
+        (
+            step_req(&s, 0.0, h, &[]),
+            Code::FailedPrecondition,
+            "current_time",
+        ),
+        (
+            step_req(&s, t + 1e-12, h, &[]),
+            Code::FailedPrecondition,
+            "current_time",
+        ),
+        (
+            step_req(&s, t, 0.0, &[]),
+            Code::InvalidArgument,
+            "step_size",
+        ),
+        (step_req(&s, t, -h, &[]), Code::InvalidArgument, "step_size"),
+        (
+            step_req(&s, t, f64::NAN, &[]),
+            Code::InvalidArgument,
+            "step_size",
+        ),
+        (
+            step_req(&s, t, f64::INFINITY, &[]),
+            Code::InvalidArgument,
+            "step_size",
+        ),
+        (
+            step_req(&s, t, h, &[(999, 0.0)]),
+            Code::InvalidArgument,
+            "999",
+        ),
+        (
+            step_req(&s, t, h, &[(0, 1.0)]),
+            Code::InvalidArgument,
+            "not an input",
+        ),
+        (
+            step_req(&s, t, h, &[(s.vr("nu"), 0.01)]),
+            Code::InvalidArgument,
+            "not an input",
+        ),
+        (
+            step_req(&s, t, h, &[(fx, 1e9)]),
+            Code::InvalidArgument,
+            "outside",
+        ),
+        (
+            step_req(&s, t, h, &[(fx, f64::NAN)]),
+            Code::InvalidArgument,
+            "not finite",
+        ),
+        (
+            step_req(&s, t, h, &[(fx, 1.0), (fx, 2.0)]),
+            Code::InvalidArgument,
+            "twice",
+        ),
+        // A valid input next to a bad one: nothing is applied.
+        (
+            step_req(&s, t, h, &[(fx, 1.0), (s.vr("force_y"), -1e9)]),
+            Code::InvalidArgument,
+            "force_y",
+        ),
+    ];
+    for (req, code, needle) in steps {
+        let what = format!("{:?}", (req.current_time, req.step_size, &req.inputs));
+        let e = c.step(req).await.unwrap_err();
+        assert_eq!(e.code(), code, "{what}: {}", e.message());
+        assert!(e.message().contains(needle), "{what}: {}", e.message());
+        assert_eq!(
+            fingerprint(&mut c, &s).await,
+            before,
+            "{what} changed the session"
+        );
+    }
+
+    let sets: Vec<(Vec<(u32, f64)>, &str)> = vec![
+        (vec![(0, 1.0)], "output"),
+        (vec![(s.vr("nu"), -1.0)], "outside"),
+        (vec![(s.vr("c0"), f64::INFINITY)], "not finite"),
+        (vec![(fx, 0.5), (12345, 0.0)], "12345"),
+    ];
+    for (values, needle) in sets {
+        let e = c
+            .set_variables(proto::SetVariablesRequest {
+                session_id: s.id.clone(),
+                values: values
+                    .iter()
+                    .map(|&(value_reference, value)| proto::VariableValue {
+                        value_reference,
+                        value,
+                    })
+                    .collect(),
+            })
+            .await
+            .unwrap_err();
+        assert_eq!(e.code(), Code::InvalidArgument, "{values:?}");
+        assert!(e.message().contains(needle), "{values:?}: {}", e.message());
+        assert_eq!(fingerprint(&mut c, &s).await, before);
+    }
+    let e = c
+        .get_variables(proto::GetVariablesRequest {
+            session_id: s.id.clone(),
+            value_references: vec![0, 77],
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument);
+    let e = c
+        .get_fields(proto::GetFieldsRequest {
+            session_id: s.id.clone(),
+            fields: vec!["x".into(), "vorticity".into()],
+            stride: 1,
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument);
+    assert!(e.message().contains("vorticity"));
+    let e = c
+        .restore_state(proto::RestoreStateRequest {
+            session_id: s.id.clone(),
+            state_id: "state-99".into(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::NotFound);
+    let e = c
+        .get_forces(proto::GetForcesRequest {
+            session_id: s.id.clone(),
+            body: "cylinder".into(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::NotFound);
+    assert_eq!(fingerprint(&mut c, &s).await, before);
+
+    // A parameter fixed at Init.
+    let drop = init(
+        &mut c,
+        proto::InitRequest {
+            scene: "elliptical_drop".into(),
+            overrides: vec!["resolution.particles=10".into()],
+            ..Default::default()
+        },
+    )
+    .await;
+    let e = c
+        .set_variables(proto::SetVariablesRequest {
+            session_id: drop.id.clone(),
+            values: vec![proto::VariableValue {
+                value_reference: drop.vr("c0"),
+                value: 1500.0,
+            }],
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument);
+    assert!(e.message().contains("fixed at Init"), "{}", e.message());
+
+    // Init errors.
+    let toml = std::fs::read_to_string("cases/taylor_green.toml").unwrap();
+    let bad_inits: Vec<(proto::InitRequest, &str)> = vec![
+        (proto::InitRequest::default(), "exactly one"),
+        (
+            proto::InitRequest {
+                scene: "taylor_green".into(),
+                scene_toml: toml.clone(),
+                ..Default::default()
+            },
+            "not both",
+        ),
+        (
+            proto::InitRequest {
+                scene: "no_such_scene".into(),
+                ..Default::default()
+            },
+            "no_such_scene",
+        ),
+        (
+            proto::InitRequest {
+                scene_toml: toml.replace("[fluid]", "[fluid]\ncolour = 3"),
+                ..Default::default()
+            },
+            "colour",
+        ),
+        (
+            proto::InitRequest {
+                scene_toml: toml.replace("sound_speed = 10.0", "sound_speed = -1.0"),
+                ..Default::default()
+            },
+            "fluid.sound_speed",
+        ),
+        (
+            proto::InitRequest {
+                parameters: [("reynolds".to_string(), 1.0)].into(),
+                ..tiny_tgv()
+            },
+            "reynolds",
+        ),
+        (
+            proto::InitRequest {
+                parameters: [("nu".to_string(), 5.0)].into(),
+                ..tiny_tgv()
+            },
+            "outside",
+        ),
+        (
+            proto::InitRequest {
+                parameters: [("force_x".to_string(), 1.0)].into(),
+                ..tiny_tgv()
+            },
+            "not a parameter",
+        ),
+        (
+            proto::InitRequest {
+                overrides: vec!["resolution.particles=two".into()],
+                ..tiny_tgv()
+            },
+            "particles",
+        ),
+    ];
+    for (req, needle) in bad_inits {
+        let e = c.init(req).await.unwrap_err();
+        assert_eq!(e.code(), Code::InvalidArgument, "{}", e.message());
+        assert!(e.message().contains(needle), "{needle}: {}", e.message());
+    }
+    // Init parameters change the start values.
+    let s2 = init(
+        &mut c,
+        proto::InitRequest {
+            parameters: [("nu".to_string(), 0.05)].into(),
+            ..tiny_tgv()
+        },
+    )
+    .await;
+    let nu = s2.model().iter().find(|v| v.name == "nu").unwrap();
+    assert_eq!(nu.start, 0.05);
+
+    for bytes in [
+        b"garbage".to_vec(),
+        Vec::new(),
+        before[..before.len() - 3].to_vec(),
+    ] {
+        let e = c
+            .import_state(proto::ImportStateRequest { state: bytes })
+            .await
+            .unwrap_err();
+        assert_eq!(e.code(), Code::InvalidArgument, "{}", e.message());
+    }
+    let mut corrupt = before.clone();
+    let mid = corrupt.len() / 2;
+    corrupt[mid] ^= 1;
+    let e = c
+        .import_state(proto::ImportStateRequest { state: corrupt })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument);
+    assert!(e.message().contains("checksum"), "{}", e.message());
+
+    let e = c
+        .step(proto::StepRequest {
+            session_id: "nope".into(),
+            ..Default::default()
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::NotFound);
+    assert_eq!(fingerprint(&mut c, &s).await, before);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn blow_up_is_discarded_and_the_session_steps_on() {
+    let server = TestServer::start(ServerOptions::default()).await;
+    let mut c = server.client().await;
+    let s = init(&mut c, tiny_tgv()).await;
+    let h = s.init.suggested_step;
+    let r = c
+        .step(step_req(&s, 0.0, h, &[]))
+        .await
+        .unwrap()
+        .into_inner();
+    let t = r.time;
+    let before = fingerprint(&mut c, &s).await;
+    let c0 = s.vr("c0");
+    let set = |v: f64| proto::SetVariablesRequest {
+        session_id: s.id.clone(),
+        values: vec![proto::VariableValue {
+            value_reference: c0,
+            value: v,
+        }],
+    };
+    // c0 = 0.5 is below the flow speed 1: the |u| < c0 guard trips.
+    c.set_variables(set(0.5)).await.unwrap();
+    let fx = s.vr("force_x");
+    let r = c
+        .step(step_req(&s, t, h, &[(fx, 3.0)]))
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(r.status, StepStatus::Discard as i32);
+    assert_eq!(r.time, t);
+    assert!(r.message.contains("speed"), "{}", r.message);
+    let d = r.diagnostics.unwrap();
+    assert!(!d.guard.is_empty());
+    assert_eq!(r.outputs[0].value, t);
+    // Back at the state before the step (the input of the discarded step is undone too); only the
+    // parameter the master set differs.
+    c.set_variables(set(10.0)).await.unwrap();
+    assert_eq!(fingerprint(&mut c, &s).await, before);
+    let r = c.step(step_req(&s, t, h, &[])).await.unwrap().into_inner();
+    assert_eq!(r.status, StepStatus::Ok as i32, "{}", r.message);
+    assert_eq!(r.time, t + h);
+    let d = r.diagnostics.unwrap();
+    assert!(d.max_speed.is_finite() && d.max_speed < 1.5);
+    server.stop().await;
+}
+
+async fn run_session(
+    c: &mut sph_cosim::service::proto::co_simulation_client::CoSimulationClient<
+        tonic::transport::Channel,
+    >,
+    s: &Session,
+    k: usize,
+    steps: usize,
+) -> Vec<Vec<(u32, u64)>> {
+    let h = s.init.suggested_step;
+    let fx = s.vr("force_x");
+    let mut t = 0.0;
+    let mut out = Vec::new();
+    for j in 0..steps {
+        let r = c
+            .step(step_req(
+                s,
+                t,
+                h,
+                &[(fx, 0.25 * k as f64 - 0.1 * j as f64)],
+            ))
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(r.status, StepStatus::Ok as i32);
+        t = r.time;
+        out.push(bits(&r.outputs));
+    }
+    out
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn eight_concurrent_sessions_match_sequential_ones() {
+    let server = TestServer::start(ServerOptions::default()).await;
+    let mut c = server.client().await;
+    let steps = 4;
+    let mut sequential = Vec::new();
+    for k in 0..8 {
+        let s = init(&mut c, tiny_tgv()).await;
+        sequential.push(run_session(&mut c, &s, k, steps).await);
+    }
+    let mut tasks = Vec::new();
+    for k in 0..8 {
+        let mut c = server.client().await;
+        tasks.push(tokio::spawn(async move {
+            let s = init(&mut c, tiny_tgv()).await;
+            run_session(&mut c, &s, k, steps).await
+        }));
+    }
+    for (k, task) in tasks.into_iter().enumerate() {
+        assert_eq!(task.await.unwrap(), sequential[k], "session {k}");
+    }
+    // Different inputs give different outputs (the comparison is not vacuous).
+    assert_ne!(sequential[0], sequential[1]);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn save_restore_and_export_import_are_bit_exact() {
+    let server = TestServer::start(ServerOptions::default()).await;
+    let mut c = server.client().await;
+    let s = init(&mut c, tiny_tgv()).await;
+    let h = s.init.suggested_step;
+    let fx = s.vr("force_x");
+    let r = c
+        .step(step_req(&s, 0.0, h, &[(fx, 1.0)]))
+        .await
+        .unwrap()
+        .into_inner();
+    let t = r.time;
+    // A tunable parameter changed before the save is part of the state.
+    c.set_variables(proto::SetVariablesRequest {
+        session_id: s.id.clone(),
+        values: vec![proto::VariableValue {
+            value_reference: s.vr("nu"),
+            value: 0.03,
+        }],
+    })
+    .await
+    .unwrap();
+    let state_id = c
+        .save_state(proto::SaveStateRequest {
+            session_id: s.id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .state_id;
+    let exported = fingerprint(&mut c, &s).await;
+    let first = c
+        .step(step_req(&s, t, h, &[(fx, -2.0)]))
+        .await
+        .unwrap()
+        .into_inner();
+    let second = c
+        .step(step_req(&s, first.time, h, &[]))
+        .await
+        .unwrap()
+        .into_inner();
+
+    let restored = c
+        .restore_state(proto::RestoreStateRequest {
+            session_id: s.id.clone(),
+            state_id: state_id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(restored.time, t);
+    assert_eq!(fingerprint(&mut c, &s).await, exported);
+    let again = c
+        .step(step_req(&s, t, h, &[(fx, -2.0)]))
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(bits(&again.outputs), bits(&first.outputs));
+    let again2 = c
+        .step(step_req(&s, again.time, h, &[]))
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(bits(&again2.outputs), bits(&second.outputs));
+
+    // Export → Import on a fresh server.
+    server.stop().await;
+    let fresh = TestServer::start(ServerOptions::default()).await;
+    let mut c2 = fresh.client().await;
+    let imported = c2
+        .import_state(proto::ImportStateRequest {
+            state: exported.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(imported.time, t);
+    let model = imported.model.unwrap();
+    assert_eq!(model.variables.len(), s.model().len());
+    assert_eq!(
+        model
+            .variables
+            .iter()
+            .find(|v| v.name == "force_x")
+            .unwrap()
+            .value_reference,
+        fx
+    );
+    let s2 = Session {
+        id: imported.session_id.clone(),
+        init: s.init.clone(),
+    };
+    assert_eq!(fingerprint(&mut c2, &s2).await, exported);
+    let moved = c2
+        .step(step_req(&s2, t, h, &[(fx, -2.0)]))
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(bits(&moved.outputs), bits(&first.outputs));
+    let moved2 = c2
+        .step(step_req(&s2, moved.time, h, &[]))
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(bits(&moved2.outputs), bits(&second.outputs));
+    fresh.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn token_auth_accepts_and_rejects() {
+    let options = ServerOptions {
+        auth: TokenAuth::new(Some("t0ken".into())),
+        ..Default::default()
+    };
+    let server = TestServer::start(options).await;
+    let mut c = server.client().await;
+    let e = c
+        .list_scenes(proto::ListScenesRequest {})
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::Unauthenticated);
+    let mut wrong = tonic::Request::new(proto::ListScenesRequest {});
+    wrong
+        .metadata_mut()
+        .insert("authorization", "Bearer nope".parse().unwrap());
+    assert_eq!(
+        c.list_scenes(wrong).await.unwrap_err().code(),
+        Code::Unauthenticated
+    );
+    let mut right = tonic::Request::new(proto::ListScenesRequest {});
+    right
+        .metadata_mut()
+        .insert("authorization", "Bearer t0ken".parse().unwrap());
+    assert!(!c
+        .list_scenes(right)
+        .await
+        .unwrap()
+        .into_inner()
+        .scenes
+        .is_empty());
+
+    let channel = tonic::transport::Endpoint::from_shared(server.addr.clone())
+        .unwrap()
+        .connect()
+        .await
+        .unwrap();
+    let mut health = tonic_health::pb::health_client::HealthClient::new(channel);
+    let e = health
+        .check(tonic_health::pb::HealthCheckRequest {
+            service: String::new(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::Unauthenticated);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn health_reports_serving() {
+    let server = TestServer::start(ServerOptions::default()).await;
+    let channel = tonic::transport::Endpoint::from_shared(server.addr.clone())
+        .unwrap()
+        .connect()
+        .await
+        .unwrap();
+    let mut health = tonic_health::pb::health_client::HealthClient::new(channel);
+    for service in ["", "sph_cosim.v1.CoSimulation"] {
+        let r = health
+            .check(tonic_health::pb::HealthCheckRequest {
+                service: service.into(),
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        assert_eq!(
+            r.status,
+            tonic_health::pb::health_check_response::ServingStatus::Serving as i32,
+            "{service:?}"
+        );
+    }
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn limits_are_resource_exhausted() {
+    let options = ServerOptions {
+        limits: Limits {
+            max_sessions: 2,
+            max_particles_per_session: 200,
+            max_total_particles: 250,
+            max_saved_states: 2,
+            max_substeps_per_step: 50,
+            ..Limits::default()
+        },
+        max_request_bytes: 64 * 1024,
+        ..Default::default()
+    };
+    let server = TestServer::start(options).await;
+    let mut c = server.client().await;
+    let big = proto::InitRequest {
+        overrides: vec!["resolution.particles=16".into()],
+        ..tiny_tgv()
+    };
+    let e = c.init(big).await.unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{}", e.message());
+    let a = init(&mut c, tiny_tgv()).await;
+    // 144 + 144 > 250 in total.
+    let e = c.init(tiny_tgv()).await.unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{}", e.message());
+    let small = proto::InitRequest {
+        overrides: vec!["resolution.particles=10".into()],
+        ..tiny_tgv()
+    };
+    let _b = init(&mut c, small.clone()).await;
+    let e = c.init(small).await.unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{}", e.message());
+    assert!(e.message().contains("sessions"));
+
+    for _ in 0..2 {
+        c.save_state(proto::SaveStateRequest {
+            session_id: a.id.clone(),
+        })
+        .await
+        .unwrap();
+    }
+    let e = c
+        .save_state(proto::SaveStateRequest {
+            session_id: a.id.clone(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted);
+
+    let e = c.step(step_req(&a, 0.0, 1000.0, &[])).await.unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{}", e.message());
+
+    let e = c
+        .import_state(proto::ImportStateRequest {
+            state: vec![7u8; 100 * 1024],
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::ResourceExhausted, "{}", e.message());
+    // The session is still fine.
+    let r = c
+        .step(step_req(&a, 0.0, a.init.suggested_step, &[]))
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(r.status, StepStatus::Ok as i32);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn idle_sessions_expire() {
+    let options = ServerOptions {
+        limits: Limits {
+            idle_timeout: Duration::from_millis(200),
+            ..Limits::default()
+        },
+        ..Default::default()
+    };
+    let server = TestServer::start(options).await;
+    let mut c = server.client().await;
+    let s = init(&mut c, tiny_tgv()).await;
+    c.step(step_req(&s, 0.0, s.init.suggested_step, &[]))
+        .await
+        .unwrap();
+    tokio::time::sleep(Duration::from_millis(700)).await;
+    let e = c
+        .get_variables(proto::GetVariablesRequest {
+            session_id: s.id.clone(),
+            value_references: vec![],
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::NotFound);
+    assert!(e.message().contains("expired") || e.message().contains("idle"));
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn reflection_lists_the_services() {
+    use tonic_reflection::pb::v1::server_reflection_client::ServerReflectionClient;
+    use tonic_reflection::pb::v1::server_reflection_request::MessageRequest;
+    use tonic_reflection::pb::v1::server_reflection_response::MessageResponse;
+    use tonic_reflection::pb::v1::ServerReflectionRequest;
+
+    let server = TestServer::start(ServerOptions::default()).await;
+    let channel = tonic::transport::Endpoint::from_shared(server.addr.clone())
+        .unwrap()
+        .connect()
+        .await
+        .unwrap();
+    let mut client = ServerReflectionClient::new(channel);
+    let req = ServerReflectionRequest {
+        host: String::new(),
+        message_request: Some(MessageRequest::ListServices(String::new())),
+    };
+    let mut stream = client
+        .server_reflection_info(tokio_stream::iter(vec![req]))
+        .await
+        .unwrap()
+        .into_inner();
+    let resp = stream.message().await.unwrap().unwrap();
+    let Some(MessageResponse::ListServicesResponse(list)) = resp.message_response else {
+        panic!("unexpected reflection reply");
+    };
+    let names: Vec<String> = list.service.into_iter().map(|s| s.name).collect();
+    assert!(
+        names.contains(&"sph_cosim.v1.CoSimulation".to_string()),
+        "{names:?}"
+    );
+    assert!(
+        names.contains(&"grpc.health.v1.Health".to_string()),
+        "{names:?}"
+    );
+    server.stop().await;
+}
