@@ -892,3 +892,35 @@ async fn reflection_lists_the_services() {
     );
     server.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cancelled_step_is_undone() {
+    let server = TestServer::start(ServerOptions::default()).await;
+    let mut c = server.client().await;
+    let s = init(&mut c, tiny_tgv()).await;
+    let before = fingerprint(&mut c, &s).await;
+    // About 60 000 sub-steps; the caller gives up after 300 ms.
+    let mut req = tonic::Request::new(step_req(&s, 0.0, 1000.0, &[]));
+    req.set_timeout(Duration::from_millis(300));
+    let started = std::time::Instant::now();
+    let e = c.step(req).await.unwrap_err();
+    assert!(
+        matches!(e.code(), Code::DeadlineExceeded | Code::Cancelled),
+        "{e:?}"
+    );
+    // The next call waits for the abandoned step to stop and undo itself; that happens at its next
+    // sub-step, not after the whole hour of simulated time.
+    assert_eq!(fingerprint(&mut c, &s).await, before);
+    assert!(
+        started.elapsed() < Duration::from_secs(20),
+        "the abandoned step ran on for {:?}",
+        started.elapsed()
+    );
+    let r = c
+        .step(step_req(&s, 0.0, s.init.suggested_step, &[]))
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(r.status, StepStatus::Ok as i32);
+    server.stop().await;
+}

@@ -5,6 +5,7 @@
 
 use std::panic::AssertUnwindSafe;
 use std::pin::Pin;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use tonic::{Request, Response, Status};
@@ -20,6 +21,17 @@ use crate::session::{SessionError, SessionManager, Simulation, StepStatus};
 pub struct CoSimService {
     manager: Arc<SessionManager>,
     max_message_bytes: usize,
+    shutting_down: Arc<AtomicBool>,
+}
+
+/// Sets its flag when dropped: the Step handler's future is dropped when the caller cancels or its
+/// deadline passes, and the step running on the blocking thread then stops at its next sub-step.
+struct CancelOnDrop(Arc<AtomicBool>);
+
+impl Drop for CancelOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
 }
 
 impl CoSimService {
@@ -28,7 +40,13 @@ impl CoSimService {
         Self {
             manager,
             max_message_bytes,
+            shutting_down: Arc::new(AtomicBool::new(false)),
         }
+    }
+
+    /// The flag that stops steps in flight at their next sub-step (set at shutdown).
+    pub fn shutdown_flag(&self) -> Arc<AtomicBool> {
+        self.shutting_down.clone()
     }
 
     /// The sessions.
@@ -144,10 +162,18 @@ impl CoSimulation for CoSimService {
         let entry = self.manager.get(&r.session_id).map_err(to_status)?;
         let max_substeps = self.manager.limits().max_substeps_per_step;
         let inputs = convert::pairs(&r.inputs);
+        let cancel = Arc::new(AtomicBool::new(false));
+        let _cancel_on_drop = CancelOnDrop(cancel.clone());
+        let shutting_down = self.shutting_down.clone();
         let reply = blocking(move || {
             let mut sim = entry.lock();
+            if shutting_down.load(Ordering::Relaxed) {
+                return Err(SessionError::Cancelled("the server is shutting down".into()));
+            }
+            let cancelled =
+                || cancel.load(Ordering::Relaxed) || shutting_down.load(Ordering::Relaxed);
             let run = std::panic::catch_unwind(AssertUnwindSafe(|| {
-                sim.step(r.current_time, r.step_size, &inputs, max_substeps)
+                sim.step(r.current_time, r.step_size, &inputs, max_substeps, &cancelled)
             }));
             let outcome = match run {
                 Ok(result) => result?,

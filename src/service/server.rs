@@ -51,6 +51,12 @@ pub async fn serve(
 ) -> Result<(), tonic::transport::Error> {
     let manager = Arc::new(SessionManager::new(options.limits.clone()));
     let service = CoSimService::new(manager.clone(), options.max_request_bytes);
+    let stop_steps = service.shutdown_flag();
+    let shutdown = async move {
+        shutdown.await;
+        // Steps in flight stop at their next sub-step (undone, CANCELLED) so shutdown is prompt.
+        stop_steps.store(true, std::sync::atomic::Ordering::Relaxed);
+    };
 
     let (health_reporter, health) = tonic_health::server::health_reporter();
     health_reporter

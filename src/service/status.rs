@@ -11,6 +11,7 @@ pub fn to_status(e: SessionError) -> Status {
         SessionError::FailedPrecondition(_) => Code::FailedPrecondition,
         SessionError::NotFound(_) => Code::NotFound,
         SessionError::ResourceExhausted(_) => Code::ResourceExhausted,
+        SessionError::Cancelled(_) => Code::Cancelled,
         SessionError::Internal(_) => Code::Internal,
     };
     Status::new(code, e.to_string())

@@ -33,6 +33,9 @@ pub enum SessionError {
     /// A server limit would be exceeded.
     #[error("{0}")]
     ResourceExhausted(String),
+    /// The caller went away or the server is shutting down; the step was undone.
+    #[error("{0}")]
+    Cancelled(String),
     /// A fault inside the server (the session may be unusable).
     #[error("{0}")]
     Internal(String),

@@ -232,13 +232,15 @@ impl Simulation {
     /// One communication step from `current_time` to `current_time + step_size` with `inputs`
     /// (value reference, value) applied from its start. Refuses bad requests without changing
     /// anything; undoes the whole step on a numerical failure (DISCARD). `max_substeps` bounds the
-    /// work of one call (RESOURCE_EXHAUSTED when the step would need more).
+    /// work of one call (RESOURCE_EXHAUSTED when the step would need more). When `cancelled()` turns
+    /// true (asked after every solver step) the step is undone and the result is CANCELLED.
     pub fn step(
         &mut self,
         current_time: Real,
         step_size: Real,
         inputs: &[(u32, Real)],
         max_substeps: u64,
+        cancelled: &(dyn Fn() -> bool + Sync),
     ) -> Result<StepOutcome, SessionError> {
         if let Some(why) = &self.broken {
             return Err(SessionError::FailedPrecondition(format!(
@@ -288,9 +290,25 @@ impl Simulation {
         }
         self.apply_all();
         let mut substeps = 0u64;
-        let result = self.solver.advance_to(t_end, |_| substeps += 1);
+        let result = self.solver.advance_while(t_end, |_| {
+            substeps += 1;
+            !cancelled()
+        });
         let outcome = match result {
-            Ok(_) => {
+            Ok((_, false)) => {
+                self.values.copy_from_slice(&saved_values);
+                self.apply_all();
+                if let Err(err) = self.solver.restore(&self.rollback) {
+                    self.broken = Some(err.to_string());
+                    return Err(SessionError::Internal(format!("rollback failed: {err}")));
+                }
+                self.refresh_outputs();
+                return Err(SessionError::Cancelled(format!(
+                    "step from t = {now:?} cancelled after {substeps} solver steps (caller gone or server \
+                     shutting down); the session is back at t = {now:?}"
+                )));
+            }
+            Ok((_, true)) => {
                 self.refresh_outputs();
                 StepOutcome {
                     status: StepStatus::Ok,

@@ -461,6 +461,20 @@ impl Solver {
         t_end: Real,
         mut progress: impl FnMut(&Solver) + Send,
     ) -> Result<u64, StepError> {
+        self.advance_while(t_end, |s| {
+            progress(s);
+            true
+        })
+        .map(|(taken, _)| taken)
+    }
+
+    /// As [`Self::advance_to`], but `keep_going` is asked after every step and a `false` stops the
+    /// advance there (at a completed step). Returns the steps taken and whether `t_end` was reached.
+    pub fn advance_while(
+        &mut self,
+        t_end: Real,
+        mut keep_going: impl FnMut(&Solver) -> bool + Send,
+    ) -> Result<(u64, bool), StepError> {
         // The whole loop runs on a worker of the rayon pool, so the parallel loops inside are
         // spawned from a worker: called from outside, each would go through the pool's injector
         // queue, which allocates a block every few dozen jobs.
@@ -476,9 +490,11 @@ impl Solver {
                     self.time = t_end;
                 }
                 taken += 1;
-                progress(self);
+                if !keep_going(self) && self.time < t_end {
+                    return Ok((taken, false));
+                }
             }
-            Ok(taken)
+            Ok((taken, true))
         })
     }
 

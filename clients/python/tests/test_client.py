@@ -1,0 +1,209 @@
+"""The Python client against the real server: lifecycle, errors, snapshots, fields, auth."""
+
+from __future__ import annotations
+
+import concurrent.futures
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sph_cosim
+from sph_cosim import (
+    Client,
+    FailedPrecondition,
+    InvalidArgument,
+    NotFound,
+    ResourceExhausted,
+    StepDiscarded,
+    Unauthenticated,
+)
+
+from conftest import TINY, Server
+
+
+def tiny(client: Client, **kw):  # type: ignore[no-untyped-def]
+    return client.init(scene="taylor_green", overrides=TINY, **kw)
+
+
+def test_health_and_scenes(client: Client) -> None:
+    assert client.health() == "SERVING"
+    assert client.health("sph_cosim.v1.CoSimulation") == "SERVING"
+    scenes = {s.name: s.description for s in client.list_scenes()}
+    assert "taylor_green" in scenes and "elliptical_drop" in scenes
+    assert all(scenes.values())
+
+
+def test_lifecycle(client: Client) -> None:
+    with tiny(client, parameters={"nu": 0.02}) as s:
+        assert s.fluid_particles == 144
+        assert s.time == 0.0
+        assert {"time", "kinetic_energy", "max_speed", "max_density_deviation"} <= set(s.names("output"))
+        assert s.variable("nu").start == 0.02
+        assert s.variable("force_x").causality == "input"
+        assert "particle_shifting" in s.passes
+        h = s.suggested_step
+        energies = []
+        for k in range(3):
+            r = s.step(h, inputs={"force_x": 0.1 * k})
+            assert r.time == pytest.approx((k + 1) * h, rel=1e-15)
+            assert s.time == r.time
+            assert r.outputs["time"] == r.time
+            assert r.substeps >= 1 and r.wall_seconds > 0
+            assert r.diagnostics.guard == ""
+            assert 0 < r.diagnostics.max_speed_over_c0 < 0.2
+            assert r.bodies == []
+            energies.append(r.outputs["kinetic_energy"])
+        assert energies[1] < energies[0]
+        values = s.get()
+        assert values["force_x"] == pytest.approx(0.2)
+        assert s.get(["time"]) == {"time": s.time}
+        s.set({"nu": 0.01, "force_y": -0.5})
+        assert s.get(["nu", "force_y"]) == {"nu": 0.01, "force_y": -0.5}
+        assert s.forces() == []
+        f = s.fields()
+        assert set(f) == set(sph_cosim.FIELD_NAMES)
+        assert all(len(a) == 144 for a in f.values())
+        assert f["kind"].dtype == np.uint32 and not f["kind"].any()
+        assert np.all((f["x"] >= 0) & (f["x"] <= 1))
+        assert np.allclose(f["density"], 1.0, atol=0.05)
+        some = s.fields(["u", "pressure"], stride=3)
+        assert set(some) == {"u", "pressure"} and len(some["u"]) == 48
+        np.testing.assert_array_equal(some["u"], f["u"][::3])
+
+
+def test_lifecycle_ends_with_not_found(client: Client) -> None:
+    s = tiny(client)
+    s.close()
+    with pytest.raises(NotFound):
+        s.step(0.01)
+    s.close()  # closing twice is fine
+
+
+def test_bad_requests_raise_typed_errors_and_change_nothing(client: Client) -> None:
+    with tiny(client) as s:
+        s.step(s.suggested_step)
+        before = s.export_state()
+        t = s.time
+        s.time = 0.0
+        with pytest.raises(FailedPrecondition, match="current_time"):
+            s.step(s.suggested_step)
+        s.time = t
+        for bad in (0.0, -1.0, float("nan"), float("inf")):
+            with pytest.raises(InvalidArgument, match="step_size"):
+                s.step(bad)
+        with pytest.raises(InvalidArgument, match="outside"):
+            s.step(0.01, inputs={"force_x": 1e9})
+        with pytest.raises(InvalidArgument, match="not finite"):
+            s.step(0.01, inputs={"force_x": float("nan")})
+        with pytest.raises(InvalidArgument, match="not an input"):
+            s.step(0.01, inputs={"nu": 0.02})
+        with pytest.raises(InvalidArgument, match="output"):
+            s.set({"kinetic_energy": 1.0})
+        with pytest.raises(KeyError):
+            s.set({"no_such_variable": 1.0})
+        with pytest.raises(InvalidArgument, match="vorticity"):
+            s.fields(["vorticity"])
+        with pytest.raises(NotFound):
+            s.restore("state-424242")
+        assert s.export_state() == before
+        assert s.time == t
+    with pytest.raises(InvalidArgument, match="exactly one"):
+        client.init()
+    with pytest.raises(InvalidArgument, match="no_such_scene"):
+        client.init(scene="no_such_scene")
+    with pytest.raises(InvalidArgument, match="reynolds"):
+        tiny(client, parameters={"reynolds": 100.0})
+    with pytest.raises(InvalidArgument, match="colour"):
+        toml = (Path(__file__).resolve().parents[3] / "cases" / "taylor_green.toml").read_text()
+        client.init(scene_toml=toml.replace("[fluid]", "[fluid]\ncolour = 1"))
+    with pytest.raises(InvalidArgument):
+        client.import_state(b"not a state")
+    with pytest.raises(ResourceExhausted):
+        with tiny(client) as s:
+            s.step(1.0e6)
+
+
+def test_discard_rolls_back_and_the_session_steps_on(client: Client) -> None:
+    with tiny(client) as s:
+        h = s.suggested_step
+        s.step(h)
+        before = s.export_state()
+        t = s.time
+        s.set({"c0": 0.5})  # below the flow speed: the |u| < c0 guard trips
+        with pytest.raises(StepDiscarded) as info:
+            s.step(h, inputs={"force_x": 2.0})
+        assert info.value.time == t and s.time == t
+        assert info.value.diagnostics.guard
+        assert "speed" in info.value.message
+        s.set({"c0": 10.0})
+        assert s.export_state() == before
+        r = s.step(h)
+        assert r.time == t + h
+
+
+def test_save_restore_and_export_import_repeat_exactly(client: Client, server: Server) -> None:
+    with tiny(client) as s:
+        h = s.suggested_step
+        s.step(h, inputs={"force_x": 1.0})
+        state_id = s.save()
+        blob = s.export_state()
+        first = s.step(h, inputs={"force_x": -1.0})
+        second = s.step(h)
+        assert s.restore(state_id) == first.time - h
+        again = s.step(h, inputs={"force_x": -1.0})
+        assert again.outputs == first.outputs
+        assert s.step(h).outputs == second.outputs
+    # On a fresh server process.
+    other = Server()
+    try:
+        with Client(other.address) as c2, c2.import_state(blob) as moved:
+            assert moved.time == first.time - h
+            assert moved.variable("force_x").value_reference == s.variable("force_x").value_reference
+            assert moved.step(h, inputs={"force_x": -1.0}).outputs == first.outputs
+            assert moved.step(h).outputs == second.outputs
+    finally:
+        assert other.stop() == 0
+
+
+def test_concurrent_sessions_match_sequential(client: Client) -> None:
+    def run(k: int) -> list:
+        with tiny(client) as s:
+            return [s.step(s.suggested_step, inputs={"force_y": 0.3 * k}).outputs for _ in range(3)]
+
+    sequential = [run(k) for k in range(4)]
+    with concurrent.futures.ThreadPoolExecutor(4) as pool:
+        concurrent_ = list(pool.map(run, range(4)))
+    assert concurrent_ == sequential
+    assert sequential[0] != sequential[1]
+
+
+def test_token_auth(tmp_path: Path) -> None:
+    token = tmp_path / "token"
+    token.write_text("py-s3cret\n")
+    srv = Server(["--token-file", str(token)])
+    try:
+        with Client(srv.address) as anonymous:
+            with pytest.raises(Unauthenticated):
+                anonymous.list_scenes()
+        with Client(srv.address, token="wrong") as wrong:
+            with pytest.raises(Unauthenticated):
+                wrong.list_scenes()
+        with Client(srv.address, token="py-s3cret") as ok:
+            assert ok.list_scenes()
+            assert ok.health() == "SERVING"
+    finally:
+        assert srv.stop() == 0
+
+
+def test_a_timed_out_step_is_undone(client: Client) -> None:
+    with tiny(client) as s:
+        before = s.export_state()
+        client.timeout = 0.3
+        try:
+            with pytest.raises(sph_cosim.DeadlineExceeded):
+                s.step(1000.0)  # tens of thousands of sub-steps
+        finally:
+            client.timeout = 60
+        assert s.export_state() == before
+        assert s.step(s.suggested_step).time == s.suggested_step
