@@ -178,3 +178,55 @@ fn a_run_that_breaks_a_guard_exits_with_the_diagnostic() {
         "{e}"
     );
 }
+
+#[test]
+fn serve_prints_listening_and_shuts_down_on_sigterm() {
+    use std::io::{BufRead, BufReader};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sph-cosim"))
+        .args(["serve", "--addr", "127.0.0.1:0"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("start sph-cosim serve");
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().expect("stdout"))
+        .read_line(&mut line)
+        .expect("read LISTENING");
+    let addr = line
+        .strip_prefix("LISTENING ")
+        .unwrap_or_else(|| panic!("first line: {line:?}"))
+        .trim()
+        .to_string();
+    let sock: std::net::SocketAddr = addr.parse().expect("host:port");
+    assert!(sock.ip().is_loopback() && sock.port() != 0);
+    std::net::TcpStream::connect(sock).expect("the port accepts connections");
+    let killed = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .expect("kill");
+    assert!(killed.success());
+    let status = child.wait().expect("wait");
+    assert!(status.success(), "exit after SIGTERM: {status:?}");
+}
+
+#[test]
+fn serve_defaults_to_loopback_and_checks_its_token_file() {
+    let o = sph(&["serve", "--help"]);
+    assert!(stdout(&o).contains("127.0.0.1:50051"), "{}", stdout(&o));
+    let dir = std::env::temp_dir().join(format!("sph-cosim-token-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let empty = dir.join("empty");
+    std::fs::write(&empty, "  \n").unwrap();
+    let o = sph(&[
+        "serve",
+        "--addr",
+        "127.0.0.1:0",
+        "--token-file",
+        empty.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("empty"), "{}", stderr(&o));
+    let o = sph(&["serve", "--token-file", "/no/such/file"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("/no/such/file"), "{}", stderr(&o));
+}

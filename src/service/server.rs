@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 
 use tokio::net::TcpListener;
 use tokio_stream::wrappers::TcpListenerStream;
+use tokio_stream::StreamExt;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Server;
 
@@ -84,8 +85,14 @@ pub async fn serve(
         Ok(r) => router = router.add_service(InterceptedService::new(r, check)),
         Err(e) => eprintln!("warning: server reflection is off: {e}"),
     }
+    // Small request/response pairs: without TCP_NODELAY, Nagle's algorithm can hold a reply back.
+    let incoming = TcpListenerStream::new(listener).map(|conn| {
+        conn.inspect(|stream| {
+            let _ = stream.set_nodelay(true);
+        })
+    });
     let result = router
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
+        .serve_with_incoming_shutdown(incoming, shutdown)
         .await;
     expiry.abort();
     result
