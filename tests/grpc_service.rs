@@ -80,10 +80,7 @@ async fn full_lifecycle() {
         last_ke = r.outputs[1].value;
     }
     let all = c
-        .get_variables(proto::GetVariablesRequest {
-            session_id: s.id.clone(),
-            value_references: vec![],
-        })
+        .get_variables(get_req(&s, &[]))
         .await
         .unwrap()
         .into_inner();
@@ -92,20 +89,11 @@ async fn full_lifecycle() {
     assert_eq!(all.values[fx as usize].value, 1.0);
 
     // A tunable parameter; the next step uses it.
-    c.set_variables(proto::SetVariablesRequest {
-        session_id: s.id.clone(),
-        values: vec![proto::VariableValue {
-            value_reference: s.vr("nu"),
-            value: 0.02,
-        }],
-    })
-    .await
-    .unwrap();
+    c.set_variables(set_req(&s, &[(s.vr("nu"), 0.02)]))
+        .await
+        .unwrap();
     let got = c
-        .get_variables(proto::GetVariablesRequest {
-            session_id: s.id.clone(),
-            value_references: vec![s.vr("nu"), 0],
-        })
+        .get_variables(get_req(&s, &[s.vr("nu"), 0]))
         .await
         .unwrap()
         .into_inner();
@@ -185,17 +173,14 @@ async fn full_lifecycle() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_bad_request_gets_its_code_and_changes_nothing() {
-    let server = TestServer::start(ServerOptions::default()).await;
-    let mut c = server.client().await;
-    let s = init(&mut c, tiny_tgv()).await;
-    let h = s.init.suggested_step;
-    let r = c
-        .step(step_req(&s, 0.0, h, &[]))
-        .await
-        .unwrap()
-        .into_inner();
-    let t = r.time;
-    let before = fingerprint(&mut c, &s).await;
+    let OneStep {
+        server,
+        mut c,
+        s,
+        h,
+        t,
+        before,
+    } = one_step().await;
     let fx = s.vr("force_x");
 
     let steps: Vec<(proto::StepRequest, Code, &str)> = vec![
@@ -281,30 +266,12 @@ async fn every_bad_request_gets_its_code_and_changes_nothing() {
         (vec![(fx, 0.5), (12345, 0.0)], "12345"),
     ];
     for (values, needle) in sets {
-        let e = c
-            .set_variables(proto::SetVariablesRequest {
-                session_id: s.id.clone(),
-                values: values
-                    .iter()
-                    .map(|&(value_reference, value)| proto::VariableValue {
-                        value_reference,
-                        value,
-                    })
-                    .collect(),
-            })
-            .await
-            .unwrap_err();
+        let e = c.set_variables(set_req(&s, &values)).await.unwrap_err();
         assert_eq!(e.code(), Code::InvalidArgument, "{values:?}");
         assert!(e.message().contains(needle), "{values:?}: {}", e.message());
         assert_eq!(fingerprint(&mut c, &s).await, before);
     }
-    let e = c
-        .get_variables(proto::GetVariablesRequest {
-            session_id: s.id.clone(),
-            value_references: vec![0, 77],
-        })
-        .await
-        .unwrap_err();
+    let e = c.get_variables(get_req(&s, &[0, 77])).await.unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument);
     let e = c
         .get_fields(proto::GetFieldsRequest {
@@ -345,13 +312,7 @@ async fn every_bad_request_gets_its_code_and_changes_nothing() {
     )
     .await;
     let e = c
-        .set_variables(proto::SetVariablesRequest {
-            session_id: drop.id.clone(),
-            values: vec![proto::VariableValue {
-                value_reference: drop.vr("c0"),
-                value: 1500.0,
-            }],
-        })
+        .set_variables(set_req(&drop, &[(drop.vr("c0"), 1500.0)]))
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument);
@@ -471,25 +432,16 @@ async fn every_bad_request_gets_its_code_and_changes_nothing() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn blow_up_is_discarded_and_the_session_steps_on() {
-    let server = TestServer::start(ServerOptions::default()).await;
-    let mut c = server.client().await;
-    let s = init(&mut c, tiny_tgv()).await;
-    let h = s.init.suggested_step;
-    let r = c
-        .step(step_req(&s, 0.0, h, &[]))
-        .await
-        .unwrap()
-        .into_inner();
-    let t = r.time;
-    let before = fingerprint(&mut c, &s).await;
+    let OneStep {
+        server,
+        mut c,
+        s,
+        h,
+        t,
+        before,
+    } = one_step().await;
     let c0 = s.vr("c0");
-    let set = |v: f64| proto::SetVariablesRequest {
-        session_id: s.id.clone(),
-        values: vec![proto::VariableValue {
-            value_reference: c0,
-            value: v,
-        }],
-    };
+    let set = |v: f64| set_req(&s, &[(c0, v)]);
     // c0 = 0.5 is below the flow speed 1: the |u| < c0 guard trips.
     c.set_variables(set(0.5)).await.unwrap();
     let fx = s.vr("force_x");
@@ -530,12 +482,7 @@ async fn run_session(
     let mut out = Vec::new();
     for j in 0..steps {
         let r = c
-            .step(step_req(
-                s,
-                t,
-                h,
-                &[(fx, 0.25 * k as f64 - 0.1 * j as f64)],
-            ))
+            .step(step_req(s, t, h, &[(fx, 0.25 * k as f64 - 0.1 * j as f64)]))
             .await
             .unwrap()
             .into_inner();
@@ -572,6 +519,29 @@ async fn eight_concurrent_sessions_match_sequential_ones() {
     server.stop().await;
 }
 
+/// Two steps from `t` (the first with `fx` = −2), their outputs as bits.
+async fn two_steps(
+    c: &mut sph_cosim::service::proto::co_simulation_client::CoSimulationClient<
+        tonic::transport::Channel,
+    >,
+    s: &Session,
+    t: f64,
+    h: f64,
+    fx: u32,
+) -> [Vec<(u32, u64)>; 2] {
+    let first = c
+        .step(step_req(s, t, h, &[(fx, -2.0)]))
+        .await
+        .unwrap()
+        .into_inner();
+    let second = c
+        .step(step_req(s, first.time, h, &[]))
+        .await
+        .unwrap()
+        .into_inner();
+    [bits(&first.outputs), bits(&second.outputs)]
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn save_restore_and_export_import_are_bit_exact() {
     let server = TestServer::start(ServerOptions::default()).await;
@@ -586,15 +556,9 @@ async fn save_restore_and_export_import_are_bit_exact() {
         .into_inner();
     let t = r.time;
     // A tunable parameter changed before the save is part of the state.
-    c.set_variables(proto::SetVariablesRequest {
-        session_id: s.id.clone(),
-        values: vec![proto::VariableValue {
-            value_reference: s.vr("nu"),
-            value: 0.03,
-        }],
-    })
-    .await
-    .unwrap();
+    c.set_variables(set_req(&s, &[(s.vr("nu"), 0.03)]))
+        .await
+        .unwrap();
     let state_id = c
         .save_state(proto::SaveStateRequest {
             session_id: s.id.clone(),
@@ -604,16 +568,7 @@ async fn save_restore_and_export_import_are_bit_exact() {
         .into_inner()
         .state_id;
     let exported = fingerprint(&mut c, &s).await;
-    let first = c
-        .step(step_req(&s, t, h, &[(fx, -2.0)]))
-        .await
-        .unwrap()
-        .into_inner();
-    let second = c
-        .step(step_req(&s, first.time, h, &[]))
-        .await
-        .unwrap()
-        .into_inner();
+    let original = two_steps(&mut c, &s, t, h, fx).await;
 
     let restored = c
         .restore_state(proto::RestoreStateRequest {
@@ -625,18 +580,7 @@ async fn save_restore_and_export_import_are_bit_exact() {
         .into_inner();
     assert_eq!(restored.time, t);
     assert_eq!(fingerprint(&mut c, &s).await, exported);
-    let again = c
-        .step(step_req(&s, t, h, &[(fx, -2.0)]))
-        .await
-        .unwrap()
-        .into_inner();
-    assert_eq!(bits(&again.outputs), bits(&first.outputs));
-    let again2 = c
-        .step(step_req(&s, again.time, h, &[]))
-        .await
-        .unwrap()
-        .into_inner();
-    assert_eq!(bits(&again2.outputs), bits(&second.outputs));
+    assert_eq!(two_steps(&mut c, &s, t, h, fx).await, original);
 
     // Export → Import on a fresh server.
     server.stop().await;
@@ -666,18 +610,7 @@ async fn save_restore_and_export_import_are_bit_exact() {
         init: s.init.clone(),
     };
     assert_eq!(fingerprint(&mut c2, &s2).await, exported);
-    let moved = c2
-        .step(step_req(&s2, t, h, &[(fx, -2.0)]))
-        .await
-        .unwrap()
-        .into_inner();
-    assert_eq!(bits(&moved.outputs), bits(&first.outputs));
-    let moved2 = c2
-        .step(step_req(&s2, moved.time, h, &[]))
-        .await
-        .unwrap()
-        .into_inner();
-    assert_eq!(bits(&moved2.outputs), bits(&second.outputs));
+    assert_eq!(two_steps(&mut c2, &s2, t, h, fx).await, original);
     fresh.stop().await;
 }
 
@@ -842,13 +775,7 @@ async fn idle_sessions_expire() {
         .await
         .unwrap();
     tokio::time::sleep(Duration::from_millis(700)).await;
-    let e = c
-        .get_variables(proto::GetVariablesRequest {
-            session_id: s.id.clone(),
-            value_references: vec![],
-        })
-        .await
-        .unwrap_err();
+    let e = c.get_variables(get_req(&s, &[])).await.unwrap_err();
     assert_eq!(e.code(), Code::NotFound);
     assert!(e.message().contains("expired") || e.message().contains("idle"));
     server.stop().await;

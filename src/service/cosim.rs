@@ -53,6 +53,20 @@ impl CoSimService {
     pub fn manager(&self) -> &Arc<SessionManager> {
         &self.manager
     }
+
+    /// Runs `f` on session `id` on a blocking thread, holding the session's lock (NOT_FOUND for an
+    /// unknown id, INVALID_ARGUMENT for an empty one).
+    async fn on_session<T: Send + 'static>(
+        &self,
+        id: &str,
+        f: impl FnOnce(&mut Simulation) -> Result<T, SessionError> + Send + 'static,
+    ) -> Result<T, Status> {
+        if id.is_empty() {
+            return Err(Status::invalid_argument("session_id is empty"));
+        }
+        let entry = self.manager.get(id).map_err(to_status)?;
+        blocking(move || f(&mut entry.lock())).await
+    }
 }
 
 /// Runs `f` on a blocking thread; a panic becomes INTERNAL (the server goes on).
@@ -74,14 +88,6 @@ fn panic_text(p: &Box<dyn std::any::Any + Send>) -> String {
         .map(|s| s.to_string())
         .or_else(|| p.downcast_ref::<String>().cloned())
         .unwrap_or_else(|| "panic".into())
-}
-
-fn require_id(id: &str) -> Result<(), Status> {
-    if id.is_empty() {
-        Err(Status::invalid_argument("session_id is empty"))
-    } else {
-        Ok(())
-    }
 }
 
 type FieldStream =
@@ -158,15 +164,13 @@ impl CoSimulation for CoSimService {
         request: Request<proto::StepRequest>,
     ) -> Result<Response<proto::StepResponse>, Status> {
         let r = request.into_inner();
-        require_id(&r.session_id)?;
-        let entry = self.manager.get(&r.session_id).map_err(to_status)?;
         let max_substeps = self.manager.limits().max_substeps_per_step;
         let inputs = convert::pairs(&r.inputs);
         let cancel = Arc::new(AtomicBool::new(false));
         let _cancel_on_drop = CancelOnDrop(cancel.clone());
         let shutting_down = self.shutting_down.clone();
-        let reply = blocking(move || {
-            let mut sim = entry.lock();
+        let id = r.session_id.clone();
+        let reply = self.on_session(&id, move |sim| {
             if shutting_down.load(Ordering::Relaxed) {
                 return Err(SessionError::Cancelled("the server is shutting down".into()));
             }
@@ -214,23 +218,22 @@ impl CoSimulation for CoSimService {
         request: Request<proto::GetForcesRequest>,
     ) -> Result<Response<proto::GetForcesResponse>, Status> {
         let r = request.into_inner();
-        require_id(&r.session_id)?;
-        let entry = self.manager.get(&r.session_id).map_err(to_status)?;
-        let reply = blocking(move || {
-            let sim = entry.lock();
-            if !r.body.is_empty() {
-                return Err(SessionError::NotFound(format!(
-                    "scene `{}` has no body named `{}` (it has no bodies)",
-                    sim.scene().name,
-                    r.body
-                )));
-            }
-            Ok(proto::GetForcesResponse {
-                time: sim.time(),
-                bodies: Vec::new(),
+        let id = r.session_id.clone();
+        let reply = self
+            .on_session(&id, move |sim| {
+                if !r.body.is_empty() {
+                    return Err(SessionError::NotFound(format!(
+                        "scene `{}` has no body named `{}` (it has no bodies)",
+                        sim.scene().name,
+                        r.body
+                    )));
+                }
+                Ok(proto::GetForcesResponse {
+                    time: sim.time(),
+                    bodies: Vec::new(),
+                })
             })
-        })
-        .await?;
+            .await?;
         Ok(Response::new(reply))
     }
 
@@ -239,16 +242,15 @@ impl CoSimulation for CoSimService {
         request: Request<proto::GetVariablesRequest>,
     ) -> Result<Response<proto::GetVariablesResponse>, Status> {
         let r = request.into_inner();
-        require_id(&r.session_id)?;
-        let entry = self.manager.get(&r.session_id).map_err(to_status)?;
-        let reply = blocking(move || {
-            let sim = entry.lock();
-            Ok(proto::GetVariablesResponse {
-                time: sim.time(),
-                values: convert::values(&sim.get(&r.value_references)?),
+        let id = r.session_id.clone();
+        let reply = self
+            .on_session(&id, move |sim| {
+                Ok(proto::GetVariablesResponse {
+                    time: sim.time(),
+                    values: convert::values(&sim.get(&r.value_references)?),
+                })
             })
-        })
-        .await?;
+            .await?;
         Ok(Response::new(reply))
     }
 
@@ -257,10 +259,9 @@ impl CoSimulation for CoSimService {
         request: Request<proto::SetVariablesRequest>,
     ) -> Result<Response<proto::SetVariablesResponse>, Status> {
         let r = request.into_inner();
-        require_id(&r.session_id)?;
-        let entry = self.manager.get(&r.session_id).map_err(to_status)?;
+        let id = r.session_id.clone();
         let values = convert::pairs(&r.values);
-        blocking(move || entry.lock().set(&values)).await?;
+        self.on_session(&id, move |sim| sim.set(&values)).await?;
         Ok(Response::new(proto::SetVariablesResponse {}))
     }
 
@@ -269,10 +270,9 @@ impl CoSimulation for CoSimService {
         request: Request<proto::SaveStateRequest>,
     ) -> Result<Response<proto::SaveStateResponse>, Status> {
         let r = request.into_inner();
-        require_id(&r.session_id)?;
-        let entry = self.manager.get(&r.session_id).map_err(to_status)?;
+        let id = r.session_id.clone();
         let max = self.manager.limits().max_saved_states;
-        let state_id = blocking(move || entry.lock().save(max)).await?;
+        let state_id = self.on_session(&id, move |sim| sim.save(max)).await?;
         Ok(Response::new(proto::SaveStateResponse { state_id }))
     }
 
@@ -281,9 +281,10 @@ impl CoSimulation for CoSimService {
         request: Request<proto::RestoreStateRequest>,
     ) -> Result<Response<proto::RestoreStateResponse>, Status> {
         let r = request.into_inner();
-        require_id(&r.session_id)?;
-        let entry = self.manager.get(&r.session_id).map_err(to_status)?;
-        let time = blocking(move || entry.lock().restore(&r.state_id)).await?;
+        let id = r.session_id.clone();
+        let time = self
+            .on_session(&id, move |sim| sim.restore(&r.state_id))
+            .await?;
         Ok(Response::new(proto::RestoreStateResponse { time }))
     }
 
@@ -292,9 +293,8 @@ impl CoSimulation for CoSimService {
         request: Request<proto::ExportStateRequest>,
     ) -> Result<Response<proto::ExportStateResponse>, Status> {
         let r = request.into_inner();
-        require_id(&r.session_id)?;
-        let entry = self.manager.get(&r.session_id).map_err(to_status)?;
-        let state = blocking(move || Ok(entry.lock().export())).await?;
+        let id = r.session_id.clone();
+        let state = self.on_session(&id, |sim| Ok(sim.export())).await?;
         Ok(Response::new(proto::ExportStateResponse { state }))
     }
 
@@ -307,13 +307,18 @@ impl CoSimulation for CoSimService {
         let manager = self.manager.clone();
         let reply = blocking(move || {
             let sim = Simulation::import(&r.state, manager.particle_budget())?;
-            let time = sim.time();
-            let model = Some(convert::model(sim.variables()));
+            let reply = proto::ImportStateResponse {
+                session_id: String::new(),
+                time: sim.time(),
+                model: Some(convert::model(sim.variables())),
+                suggested_step: sim.suggested_step(),
+                passes: sim.passes().into_iter().map(String::from).collect(),
+                fluid_particles: sim.fluid_particles() as u64,
+            };
             let session_id = manager.insert(sim)?;
             Ok(proto::ImportStateResponse {
                 session_id,
-                time,
-                model,
+                ..reply
             })
         })
         .await?;
@@ -327,15 +332,14 @@ impl CoSimulation for CoSimService {
         request: Request<proto::GetFieldsRequest>,
     ) -> Result<Response<Self::GetFieldsStream>, Status> {
         let r = request.into_inner();
-        require_id(&r.session_id)?;
-        let entry = self.manager.get(&r.session_id).map_err(to_status)?;
+        let id = r.session_id.clone();
         let per_chunk = convert::chunk_particles(self.max_message_bytes.min(4 << 20) / 2);
-        let chunks = blocking(move || {
-            let sim = entry.lock();
-            let fields = sim.fields(&r.fields, r.stride as usize)?;
-            Ok(convert::field_chunks(sim.time(), &fields, per_chunk))
-        })
-        .await?;
+        let chunks = self
+            .on_session(&id, move |sim| {
+                let fields = sim.fields(&r.fields, r.stride as usize)?;
+                Ok(convert::field_chunks(sim.time(), &fields, per_chunk))
+            })
+            .await?;
         let stream = tokio_stream::iter(chunks.into_iter().map(Ok));
         Ok(Response::new(Box::pin(stream)))
     }
@@ -345,7 +349,9 @@ impl CoSimulation for CoSimService {
         request: Request<proto::TerminateRequest>,
     ) -> Result<Response<proto::TerminateResponse>, Status> {
         let r = request.into_inner();
-        require_id(&r.session_id)?;
+        if r.session_id.is_empty() {
+            return Err(Status::invalid_argument("session_id is empty"));
+        }
         self.manager.remove(&r.session_id).map_err(to_status)?;
         Ok(Response::new(proto::TerminateResponse {}))
     }

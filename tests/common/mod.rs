@@ -107,13 +107,31 @@ pub fn step_req(s: &Session, t: f64, h: f64, inputs: &[(u32, f64)]) -> proto::St
         session_id: s.id.clone(),
         current_time: t,
         step_size: h,
-        inputs: inputs
-            .iter()
-            .map(|&(value_reference, value)| proto::VariableValue {
-                value_reference,
-                value,
-            })
-            .collect(),
+        inputs: values(inputs),
+    }
+}
+
+/// (value reference, value) pairs as proto values.
+pub fn values(v: &[(u32, f64)]) -> Vec<proto::VariableValue> {
+    v.iter()
+        .map(|&(value_reference, value)| proto::VariableValue {
+            value_reference,
+            value,
+        })
+        .collect()
+}
+
+pub fn set_req(s: &Session, v: &[(u32, f64)]) -> proto::SetVariablesRequest {
+    proto::SetVariablesRequest {
+        session_id: s.id.clone(),
+        values: values(v),
+    }
+}
+
+pub fn get_req(s: &Session, vrs: &[u32]) -> proto::GetVariablesRequest {
+    proto::GetVariablesRequest {
+        session_id: s.id.clone(),
+        value_references: vrs.to_vec(),
     }
 }
 
@@ -133,4 +151,38 @@ pub async fn fingerprint(c: &mut CoSimulationClient<Channel>, s: &Session) -> Ve
     .unwrap()
     .into_inner()
     .state
+}
+
+/// A server with one tiny Taylor–Green session that has taken one suggested step.
+pub struct OneStep {
+    pub server: TestServer,
+    pub c: CoSimulationClient<Channel>,
+    pub s: Session,
+    /// The suggested step.
+    pub h: f64,
+    /// The session time.
+    pub t: f64,
+    /// The session's exported state at `t`.
+    pub before: Vec<u8>,
+}
+
+pub async fn one_step() -> OneStep {
+    let server = TestServer::start(ServerOptions::default()).await;
+    let mut c = server.client().await;
+    let s = init(&mut c, tiny_tgv()).await;
+    let h = s.init.suggested_step;
+    let r = c
+        .step(step_req(&s, 0.0, h, &[]))
+        .await
+        .unwrap()
+        .into_inner();
+    let before = fingerprint(&mut c, &s).await;
+    OneStep {
+        server,
+        c,
+        s,
+        h,
+        t: r.time,
+        before,
+    }
 }

@@ -243,7 +243,7 @@ class Client:
     def import_state(self, state: bytes) -> "Session":
         """A new session from bytes made by :meth:`Session.export_state` (on any server)."""
         r = self._call(self._stub.ImportState, pb.ImportStateRequest(state=state))
-        return Session(self, r.session_id, _variables(r.model), r.time, 0.0, [], 0)
+        return Session(self, r.session_id, _variables(r.model), r.time, r.suggested_step, list(r.passes), r.fluid_particles)
 
     def health(self, service: str = "") -> str:
         """The grpc.health.v1 status of the server, or of one service (``"SERVING"`` when up)."""

@@ -91,8 +91,10 @@ _BY_CODE: Dict[grpc.StatusCode, Type[SphCosimError]] = {
 
 def from_rpc_error(e: grpc.RpcError) -> SphCosimError:
     """The typed exception for a gRPC error."""
-    code: Optional[grpc.StatusCode] = e.code() if hasattr(e, "code") else None  # type: ignore[attr-defined]
-    details: str = e.details() if hasattr(e, "details") else str(e)  # type: ignore[attr-defined]
+    code_of = getattr(e, "code", None)
+    details_of = getattr(e, "details", None)
+    code: Optional[grpc.StatusCode] = code_of() if callable(code_of) else None
+    details = str(details_of() if callable(details_of) else e)
     if code is None:
         code = grpc.StatusCode.UNKNOWN
     return _BY_CODE.get(code, SphCosimError)(code, details or "")

@@ -159,6 +159,7 @@ def test_save_restore_and_export_import_repeat_exactly(client: Client, server: S
     try:
         with Client(other.address) as c2, c2.import_state(blob) as moved:
             assert moved.time == first.time - h
+            assert moved.fluid_particles == 144 and moved.passes and moved.suggested_step > 0
             assert moved.variable("force_x").value_reference == s.variable("force_x").value_reference
             assert moved.step(h, inputs={"force_x": -1.0}).outputs == first.outputs
             assert moved.step(h).outputs == second.outputs

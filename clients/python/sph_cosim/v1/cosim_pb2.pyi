@@ -302,14 +302,20 @@ class ImportStateRequest(_message.Message):
     def __init__(self, state: _Optional[bytes] = ...) -> None: ...
 
 class ImportStateResponse(_message.Message):
-    __slots__ = ("session_id", "time", "model")
+    __slots__ = ("session_id", "time", "model", "suggested_step", "passes", "fluid_particles")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]
     TIME_FIELD_NUMBER: _ClassVar[int]
     MODEL_FIELD_NUMBER: _ClassVar[int]
+    SUGGESTED_STEP_FIELD_NUMBER: _ClassVar[int]
+    PASSES_FIELD_NUMBER: _ClassVar[int]
+    FLUID_PARTICLES_FIELD_NUMBER: _ClassVar[int]
     session_id: str
     time: float
     model: ModelDescription
-    def __init__(self, session_id: _Optional[str] = ..., time: _Optional[float] = ..., model: _Optional[_Union[ModelDescription, _Mapping]] = ...) -> None: ...
+    suggested_step: float
+    passes: _containers.RepeatedScalarFieldContainer[str]
+    fluid_particles: int
+    def __init__(self, session_id: _Optional[str] = ..., time: _Optional[float] = ..., model: _Optional[_Union[ModelDescription, _Mapping]] = ..., suggested_step: _Optional[float] = ..., passes: _Optional[_Iterable[str]] = ..., fluid_particles: _Optional[int] = ...) -> None: ...
 
 class GetFieldsRequest(_message.Message):
     __slots__ = ("session_id", "fields", "stride")
