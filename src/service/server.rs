@@ -15,7 +15,7 @@ use super::auth::TokenAuth;
 use super::cosim::CoSimService;
 use super::proto::co_simulation_server::CoSimulationServer;
 use super::proto::FILE_DESCRIPTOR_SET;
-use super::status::oversized_request_to_resource_exhausted;
+use super::status::contract_status_codes;
 use crate::session::{Limits, SessionManager};
 
 /// Everything `serve` needs besides the listener.
@@ -76,9 +76,7 @@ pub async fn serve(
         .max_decoding_message_size(options.max_request_bytes)
         .max_encoding_message_size(MAX_RESPONSE_BYTES);
     let mut router = Server::builder()
-        .layer(tower::util::MapResponseLayer::new(
-            oversized_request_to_resource_exhausted,
-        ))
+        .layer(tower::util::MapResponseLayer::new(contract_status_codes))
         .add_service(InterceptedService::new(cosim, check.clone()))
         .add_service(InterceptedService::new(health, check.clone()));
     match reflection {

@@ -17,24 +17,25 @@ pub fn to_status(e: SessionError) -> Status {
     Status::new(code, e.to_string())
 }
 
-/// Rewrites tonic's own "message too large" refusal of a request (OUT_OF_RANGE, from the decoder)
-/// to RESOURCE_EXHAUSTED, the code the contract gives every exceeded server limit. The service never
-/// returns OUT_OF_RANGE itself, so nothing else is touched.
-pub fn oversized_request_to_resource_exhausted<B>(
-    mut response: http::Response<B>,
-) -> http::Response<B> {
+/// Rewrites tonic's own refusal of a request over the size limit (OUT_OF_RANGE, from the decoder) to
+/// RESOURCE_EXHAUSTED, the code the contract gives every exceeded server limit. The service itself
+/// never returns OUT_OF_RANGE, so nothing else is touched. (A call past its client's deadline is
+/// answered by tonic's timeout layer, which sits outside this one, with CANCELLED "Timeout expired".)
+pub fn contract_status_codes<B>(mut response: http::Response<B>) -> http::Response<B> {
     let headers = response.headers_mut();
-    let is_out_of_range = headers
-        .get("grpc-status")
-        .is_some_and(|v| v.as_bytes() == b"11");
+    let status = headers.get("grpc-status").map(|v| v.as_bytes().to_vec());
     // grpc-message is percent-encoded on the wire.
-    let is_size = headers.get("grpc-message").is_some_and(|v| {
-        v.to_str().is_ok_and(|m| {
-            m.contains("message length too large") || m.contains("message%20length%20too%20large")
-        })
-    });
-    if is_out_of_range && is_size {
-        headers.insert("grpc-status", http::HeaderValue::from_static("8"));
+    let message = headers
+        .get("grpc-message")
+        .and_then(|v| v.to_str().ok())
+        .map(|m| m.replace("%20", " "))
+        .unwrap_or_default();
+    let rewrite = match status.as_deref() {
+        Some(b"11") if message.contains("message length too large") => Some("8"),
+        _ => None,
+    };
+    if let Some(code) = rewrite {
+        headers.insert("grpc-status", http::HeaderValue::from_static(code));
     }
     response
 }

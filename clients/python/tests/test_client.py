@@ -208,3 +208,18 @@ def test_a_timed_out_step_is_undone(client: Client) -> None:
             client.timeout = 60
         assert s.export_state() == before
         assert s.step(s.suggested_step).time == s.suggested_step
+
+
+def test_the_example_runs(server: Server) -> None:
+    import subprocess
+    import sys
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "energy_control.py"
+    out = subprocess.run(
+        [sys.executable, str(example), "--address", server.address, "--steps", "12", "--resolution", "12"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 0, out.stderr
+    assert "final E/E0" in out.stdout

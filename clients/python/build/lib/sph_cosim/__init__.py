@@ -1,0 +1,58 @@
+"""Python client of the sph-cosim co-simulation server.
+
+>>> from sph_cosim import Client
+>>> client = Client("127.0.0.1:50051")            # doctest: +SKIP
+>>> session = client.init(scene="taylor_green")   # doctest: +SKIP
+>>> session.step(session.suggested_step).outputs  # doctest: +SKIP
+"""
+
+from .client import (
+    FIELD_NAMES,
+    BodyForces,
+    Client,
+    Diagnostics,
+    SceneInfo,
+    Session,
+    StepResult,
+    Variable,
+    Vec2,
+)
+from .errors import (
+    Cancelled,
+    DeadlineExceeded,
+    FailedPrecondition,
+    Internal,
+    InvalidArgument,
+    NotFound,
+    ResourceExhausted,
+    SphCosimError,
+    StepDiscarded,
+    StepFailed,
+    Unauthenticated,
+    Unavailable,
+)
+
+__all__ = [
+    "Cancelled",
+    "DeadlineExceeded",
+    "FIELD_NAMES",
+    "BodyForces",
+    "Client",
+    "Diagnostics",
+    "FailedPrecondition",
+    "Internal",
+    "InvalidArgument",
+    "NotFound",
+    "ResourceExhausted",
+    "SceneInfo",
+    "Session",
+    "SphCosimError",
+    "StepDiscarded",
+    "StepFailed",
+    "StepResult",
+    "Unauthenticated",
+    "Unavailable",
+    "Variable",
+    "Vec2",
+]
+__version__ = "0.1.0"

@@ -1,0 +1,409 @@
+"""The sph-cosim client: a :class:`Client` per server, a :class:`Session` per simulation.
+
+A session is driven like an FMI co-simulation unit::
+
+    with Client("127.0.0.1:50051") as client:
+        with client.init(scene="taylor_green", parameters={"nu": 0.02}) as s:
+            for _ in range(10):
+                r = s.step(s.suggested_step, inputs={"force_x": 0.5})
+                print(r.time, r.outputs["kinetic_energy"])
+
+Values are addressed by name on this side; the client maps names to value references using the
+model description the server sent at ``init``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, TypeVar
+
+import grpc
+import numpy as np
+
+from .errors import StepDiscarded, StepFailed, from_rpc_error
+from .v1 import cosim_pb2 as pb
+from .v1 import cosim_pb2_grpc as pb_grpc
+
+T = TypeVar("T")
+
+#: Names of the particle fields :meth:`Session.fields` can ask for.
+FIELD_NAMES: Tuple[str, ...] = ("x", "y", "u", "v", "pressure", "density", "kind")
+
+_CAUSALITY = {pb.PARAMETER: "parameter", pb.INPUT: "input", pb.OUTPUT: "output"}
+
+
+@dataclass(frozen=True)
+class SceneInfo:
+    """A built-in scene."""
+
+    name: str
+    description: str
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One variable of a session's model description."""
+
+    name: str
+    value_reference: int
+    causality: str  # "parameter", "input" or "output"
+    unit: str
+    start: float
+    min: float
+    max: float
+    description: str
+
+
+@dataclass(frozen=True)
+class Vec2:
+    x: float
+    y: float
+
+
+@dataclass(frozen=True)
+class BodyForces:
+    """Forces of the fluid on one body, and the body's rigid-body state (per unit depth, SI)."""
+
+    name: str
+    force: Vec2
+    pressure_force: Vec2
+    viscous_force: Vec2
+    torque: float
+    pressure_torque: float
+    viscous_torque: float
+    power: float
+    position: Vec2
+    angle: float
+    velocity: Vec2
+    angular_velocity: float
+
+
+@dataclass(frozen=True)
+class Diagnostics:
+    """Health of the fluid after a step."""
+
+    max_speed_over_c0: float
+    max_density_deviation: float
+    kinetic_energy: float
+    max_speed: float
+    time_step: float
+    free_surface_particles: int
+    guard: str
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """The result of a completed communication step."""
+
+    time: float
+    outputs: Dict[str, float]
+    bodies: List[BodyForces]
+    substeps: int
+    wall_seconds: float
+    diagnostics: Diagnostics
+
+
+def _vec(v: Any) -> Vec2:
+    return Vec2(v.x, v.y)
+
+
+def _body(b: Any) -> BodyForces:
+    return BodyForces(
+        name=b.name,
+        force=_vec(b.force),
+        pressure_force=_vec(b.pressure_force),
+        viscous_force=_vec(b.viscous_force),
+        torque=b.torque,
+        pressure_torque=b.pressure_torque,
+        viscous_torque=b.viscous_torque,
+        power=b.power,
+        position=_vec(b.position),
+        angle=b.angle,
+        velocity=_vec(b.velocity),
+        angular_velocity=b.angular_velocity,
+    )
+
+
+def _diagnostics(d: Any) -> Diagnostics:
+    return Diagnostics(
+        max_speed_over_c0=d.max_speed_over_c0,
+        max_density_deviation=d.max_density_deviation,
+        kinetic_energy=d.kinetic_energy,
+        max_speed=d.max_speed,
+        time_step=d.time_step,
+        free_surface_particles=d.free_surface_particles,
+        guard=d.guard,
+    )
+
+
+def _variables(model: Any) -> List[Variable]:
+    return [
+        Variable(
+            name=v.name,
+            value_reference=v.value_reference,
+            causality=_CAUSALITY.get(v.causality, "unspecified"),
+            unit=v.unit,
+            start=v.start,
+            min=v.min,
+            max=v.max,
+            description=v.description,
+        )
+        for v in model.variables
+    ]
+
+
+# grpc.health.v1 is two tiny messages: HealthCheckRequest{string service = 1} and
+# HealthCheckResponse{ServingStatus status = 1}; encoding them here saves a dependency.
+_HEALTH_STATUS = {0: "UNKNOWN", 1: "SERVING", 2: "NOT_SERVING", 3: "SERVICE_UNKNOWN"}
+
+
+def _varint(n: int) -> bytes:
+    out = bytearray()
+    while True:
+        b = n & 0x7F
+        n >>= 7
+        out.append(b | (0x80 if n else 0))
+        if not n:
+            return bytes(out)
+
+
+def _encode_health_request(service: str) -> bytes:
+    data = service.encode()
+    return b"\x0a" + _varint(len(data)) + data if data else b""
+
+
+def _decode_health_status(data: bytes) -> int:
+    # Field 1, wire type 0 (tag byte 0x08), then a varint; absent means 0.
+    i = 0
+    while i < len(data):
+        tag = data[i]
+        i += 1
+        value, shift = 0, 0
+        while True:
+            b = data[i]
+            i += 1
+            value |= (b & 0x7F) << shift
+            shift += 7
+            if not b & 0x80:
+                break
+        if tag == 0x08:
+            return value
+    return 0
+
+
+class Client:
+    """A connection to one sph-cosim server.
+
+    ``address`` is ``host:port``; ``token`` is sent as ``authorization: Bearer <token>`` on every call
+    (for a server started with ``--token-file``); ``timeout`` (seconds) bounds each call.
+    """
+
+    def __init__(self, address: str, token: Optional[str] = None, timeout: Optional[float] = None) -> None:
+        self.address = address
+        self.timeout = timeout
+        self._metadata: Tuple[Tuple[str, str], ...] = (("authorization", f"Bearer {token}"),) if token else ()
+        self._channel = grpc.insecure_channel(
+            address,
+            options=[
+                ("grpc.max_receive_message_length", -1),
+                ("grpc.max_send_message_length", -1),
+            ],
+        )
+        self._stub = pb_grpc.CoSimulationStub(self._channel)
+
+    def _call(self, method: Callable[..., T], request: Any) -> T:
+        try:
+            return method(request, metadata=self._metadata, timeout=self.timeout)
+        except grpc.RpcError as e:
+            raise from_rpc_error(e) from None
+
+    def list_scenes(self) -> List[SceneInfo]:
+        """The built-in scenes, sorted by name."""
+        r = self._call(self._stub.ListScenes, pb.ListScenesRequest())
+        return [SceneInfo(s.name, s.description) for s in r.scenes]
+
+    def init(
+        self,
+        scene: Optional[str] = None,
+        scene_toml: Optional[str] = None,
+        parameters: Optional[Mapping[str, float]] = None,
+        overrides: Optional[Sequence[str]] = None,
+    ) -> "Session":
+        """A new session from a built-in ``scene`` or an inline ``scene_toml`` (exactly one), with
+        parameter overrides by name and scene-file overrides (``"resolution.particles=32"``)."""
+        req = pb.InitRequest(
+            scene=scene or "",
+            scene_toml=scene_toml or "",
+            parameters=dict(parameters or {}),
+            overrides=list(overrides or []),
+        )
+        r = self._call(self._stub.Init, req)
+        return Session(self, r.session_id, _variables(r.model), r.time, r.suggested_step, list(r.passes), r.fluid_particles)
+
+    def import_state(self, state: bytes) -> "Session":
+        """A new session from bytes made by :meth:`Session.export_state` (on any server)."""
+        r = self._call(self._stub.ImportState, pb.ImportStateRequest(state=state))
+        return Session(self, r.session_id, _variables(r.model), r.time, r.suggested_step, list(r.passes), r.fluid_particles)
+
+    def health(self, service: str = "") -> str:
+        """The grpc.health.v1 status of the server, or of one service (``"SERVING"`` when up)."""
+        check = self._channel.unary_unary(
+            "/grpc.health.v1.Health/Check",
+            request_serializer=_encode_health_request,
+            response_deserializer=_decode_health_status,
+        )
+        status = self._call(check, service)
+        return _HEALTH_STATUS.get(status, f"UNKNOWN({status})")
+
+    def close(self) -> None:
+        """Closes the channel (sessions stay on the server until terminated or expired)."""
+        self._channel.close()
+
+    def __enter__(self) -> "Client":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+@dataclass
+class Session:
+    """One simulation on the server. Use as a context manager to terminate it on exit."""
+
+    client: Client
+    id: str
+    variables: List[Variable]
+    time: float
+    suggested_step: float
+    passes: List[str]
+    fluid_particles: int
+    _by_name: Dict[str, Variable] = field(init=False, repr=False)
+    _by_ref: Dict[int, Variable] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._by_name = {v.name: v for v in self.variables}
+        self._by_ref = {v.value_reference: v for v in self.variables}
+
+    # -- variables -------------------------------------------------------------------------------
+
+    def variable(self, name: str) -> Variable:
+        """The variable named ``name`` (KeyError listing the names otherwise)."""
+        try:
+            return self._by_name[name]
+        except KeyError:
+            raise KeyError(f"no variable {name!r}; this session has {sorted(self._by_name)}") from None
+
+    def names(self, causality: Optional[str] = None) -> List[str]:
+        """Variable names, optionally only those of one causality."""
+        return [v.name for v in self.variables if causality is None or v.causality == causality]
+
+    def _values(self, values: Mapping[str, float]) -> List[Any]:
+        return [pb.VariableValue(value_reference=self.variable(k).value_reference, value=float(x)) for k, x in values.items()]
+
+    def _named(self, values: Iterable[Any]) -> Dict[str, float]:
+        return {self._by_ref[v.value_reference].name: v.value for v in values}
+
+    # -- stepping --------------------------------------------------------------------------------
+
+    def step(self, step_size: float, inputs: Optional[Mapping[str, float]] = None) -> StepResult:
+        """Advances by ``step_size`` seconds with ``inputs`` (by name) applied from the step's start.
+
+        Raises :class:`StepDiscarded` when an engine guard tripped (the session is back at its time
+        before the step) and :class:`StepFailed` on status ERROR.
+        """
+        req = pb.StepRequest(
+            session_id=self.id,
+            current_time=self.time,
+            step_size=float(step_size),
+            inputs=self._values(inputs or {}),
+        )
+        r = self.client._call(self.client._stub.Step, req)
+        diagnostics = _diagnostics(r.diagnostics)
+        if r.status == pb.DISCARD:
+            self.time = r.time
+            raise StepDiscarded(r.message, r.time, diagnostics, r.substeps)
+        if r.status != pb.OK:
+            raise StepFailed(r.message or "step failed", r.time)
+        self.time = r.time
+        return StepResult(
+            time=r.time,
+            outputs=self._named(r.outputs),
+            bodies=[_body(b) for b in r.bodies],
+            substeps=r.substeps,
+            wall_seconds=r.wall_seconds,
+            diagnostics=diagnostics,
+        )
+
+    def forces(self, body: Optional[str] = None) -> List[BodyForces]:
+        """Forces on every body (or one) at the session time; empty for a scene without bodies."""
+        r = self.client._call(self.client._stub.GetForces, pb.GetForcesRequest(session_id=self.id, body=body or ""))
+        return [_body(b) for b in r.bodies]
+
+    def get(self, names: Optional[Sequence[str]] = None) -> Dict[str, float]:
+        """Current values by name (all variables when ``names`` is None)."""
+        if isinstance(names, str):
+            names = [names]
+        refs = [self.variable(n).value_reference for n in names] if names is not None else []
+        r = self.client._call(self.client._stub.GetVariables, pb.GetVariablesRequest(session_id=self.id, value_references=refs))
+        return self._named(r.values)
+
+    def set(self, values: Mapping[str, float]) -> None:
+        """Writes inputs and tunable parameters by name, all or nothing."""
+        self.client._call(self.client._stub.SetVariables, pb.SetVariablesRequest(session_id=self.id, values=self._values(values)))
+
+    # -- snapshots -------------------------------------------------------------------------------
+
+    def save(self) -> str:
+        """Saves the state in server memory; returns its id."""
+        return self.client._call(self.client._stub.SaveState, pb.SaveStateRequest(session_id=self.id)).state_id
+
+    def restore(self, state_id: str) -> float:
+        """Restores a saved state; returns (and adopts) its time."""
+        r = self.client._call(self.client._stub.RestoreState, pb.RestoreStateRequest(session_id=self.id, state_id=state_id))
+        self.time = r.time
+        return r.time
+
+    def export_state(self) -> bytes:
+        """The whole state as versioned bytes, for :meth:`Client.import_state` on any server."""
+        return self.client._call(self.client._stub.ExportState, pb.ExportStateRequest(session_id=self.id)).state
+
+    # -- fields ----------------------------------------------------------------------------------
+
+    def fields(self, names: Optional[Sequence[str]] = None, stride: int = 1) -> Dict[str, np.ndarray]:
+        """Particle fields as numpy arrays (all of :data:`FIELD_NAMES` when ``names`` is None), every
+        ``stride``-th particle in particle-id order. ``kind`` is uint32 (0 fluid, 1 wall, 2 body)."""
+        wanted = list(FIELD_NAMES if names is None else names)
+        req = pb.GetFieldsRequest(session_id=self.id, fields=wanted, stride=max(int(stride), 0))
+        parts: Dict[str, List[np.ndarray]] = {n: [] for n in wanted}
+        total = 0
+        try:
+            stream = self.client._stub.GetFields(req, metadata=self.client._metadata, timeout=self.client.timeout)
+            for chunk in stream:
+                total = chunk.total
+                for n in wanted:
+                    dtype = np.uint32 if n == "kind" else np.float64
+                    parts[n].append(np.asarray(getattr(chunk, n), dtype=dtype))
+        except grpc.RpcError as e:
+            raise from_rpc_error(e) from None
+        out = {n: (np.concatenate(p) if p else np.empty(0)) for n, p in parts.items()}
+        for n, a in out.items():
+            if len(a) != total:
+                raise RuntimeError(f"field {n}: {len(a)} values for {total} particles")
+        return out
+
+    # -- life cycle ------------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Terminates the session on the server (a session already gone is not an error here)."""
+        from .errors import NotFound
+
+        try:
+            self.client._call(self.client._stub.Terminate, pb.TerminateRequest(session_id=self.id))
+        except NotFound:
+            pass
+
+    def __enter__(self) -> "Session":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
