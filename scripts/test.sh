@@ -36,8 +36,8 @@ set +e
   "../../$venv/bin/python" -m pytest -p no:cacheprovider tests) 2>&1 | tee "$pylog"
 set -e
 summary=$(grep -E '^=*.* in [0-9.]+s' "$pylog" | tail -1 || true)
-py_passed=$(echo "$summary" | grep -Eo '[0-9]+ passed' | awk '{print $1+0}')
-py_failed=$(echo "$summary" | grep -Eo '[0-9]+ (failed|error|errors)' | awk '{s+=$1} END {print s+0}')
+py_passed=$( (echo "$summary" | grep -Eo '[0-9]+ passed' || true) | awk '{print $1+0}')
+py_failed=$( (echo "$summary" | grep -Eo '[0-9]+ (failed|error|errors)' || true) | awk '{s+=$1} END {print s+0}')
 if [ -z "$py_passed" ] && [ "$py_failed" -eq 0 ]; then py_failed=1; fi
 passed=$((passed + ${py_passed:-0}))
 failed=$((failed + py_failed))

@@ -1,8 +1,10 @@
 //! sph-cosim: a co-simulation service for 2D δ+-SPH fluids with rigid and deforming bodies.
 //!
 //! Layers (each knows only those below it): [`sph`] the numerical core; [`solver`] the pipeline and
-//! the integrators; [`scene`] scene files and the builder; [`report`] validation cases against their
-//! references. See `docs/ARCHITECTURE.md` for the data flow of one step.
+//! the integrators; [`scene`] scene files and the builder; [`session`] simulations as FMI-like
+//! co-simulation units and the sessions a server holds; [`service`] the gRPC service
+//! (`sph_cosim.v1.CoSimulation`); [`report`] validation cases against their references. See
+//! `docs/ARCHITECTURE.md` for the data flow of one step and of one `Step` call.
 //!
 //! Run a built-in scene for a few steps:
 //!

@@ -97,4 +97,7 @@ def from_rpc_error(e: grpc.RpcError) -> SphCosimError:
     details = str(details_of() if callable(details_of) else e)
     if code is None:
         code = grpc.StatusCode.UNKNOWN
+    if code == grpc.StatusCode.CANCELLED and details == "Timeout expired":
+        # The server's answer to a call past its deadline (tonic's timeout layer).
+        return DeadlineExceeded(grpc.StatusCode.DEADLINE_EXCEEDED, details)
     return _BY_CODE.get(code, SphCosimError)(code, details or "")
