@@ -140,6 +140,7 @@ impl CoSimulation for CoSimService {
         let manager = self.manager.clone();
         let reply = blocking(move || {
             let sim = Simulation::new(&source, &parameters, manager.particle_budget())?;
+            let scene_name = sim.scene().name.clone();
             let reply = proto::InitResponse {
                 session_id: String::new(),
                 model: Some(convert::model(sim.variables())),
@@ -150,6 +151,12 @@ impl CoSimulation for CoSimService {
                 ghost_particles: 0,
             };
             let session_id = manager.insert(sim)?;
+            eprintln!(
+                "session {session_id}: init scene `{}`, {} fluid particles ({} sessions)",
+                scene_name,
+                reply.fluid_particles,
+                manager.len()
+            );
             Ok(proto::InitResponse {
                 session_id,
                 ..reply
@@ -170,6 +177,7 @@ impl CoSimulation for CoSimService {
         let _cancel_on_drop = CancelOnDrop(cancel.clone());
         let shutting_down = self.shutting_down.clone();
         let id = r.session_id.clone();
+        let id_for_log = id.clone();
         let reply = self.on_session(&id, move |sim| {
             if shutting_down.load(Ordering::Relaxed) {
                 return Err(SessionError::Cancelled("the server is shutting down".into()));
@@ -196,7 +204,10 @@ impl CoSimulation for CoSimService {
             };
             let status = match outcome.status {
                 StepStatus::Ok => proto::StepStatus::Ok,
-                StepStatus::Discard => proto::StepStatus::Discard,
+                StepStatus::Discard => {
+                    eprintln!("session {id_for_log}: DISCARD: {}", outcome.message);
+                    proto::StepStatus::Discard
+                }
             };
             Ok(proto::StepResponse {
                 status: status as i32,
@@ -316,6 +327,12 @@ impl CoSimulation for CoSimService {
                 fluid_particles: sim.fluid_particles() as u64,
             };
             let session_id = manager.insert(sim)?;
+            eprintln!(
+                "session {session_id}: imported at t = {:?}, {} fluid particles ({} sessions)",
+                reply.time,
+                reply.fluid_particles,
+                manager.len()
+            );
             Ok(proto::ImportStateResponse {
                 session_id,
                 ..reply
@@ -353,6 +370,11 @@ impl CoSimulation for CoSimService {
             return Err(Status::invalid_argument("session_id is empty"));
         }
         self.manager.remove(&r.session_id).map_err(to_status)?;
+        eprintln!(
+            "session {}: terminated ({} sessions)",
+            r.session_id,
+            self.manager.len()
+        );
         Ok(Response::new(proto::TerminateResponse {}))
     }
 }

@@ -52,17 +52,24 @@ pub async fn serve(
 ) -> Result<(), tonic::transport::Error> {
     let manager = Arc::new(SessionManager::new(options.limits.clone()));
     let service = CoSimService::new(manager.clone(), options.max_request_bytes);
-    let stop_steps = service.shutdown_flag();
-    let shutdown = async move {
-        shutdown.await;
-        // Steps in flight stop at their next sub-step (undone, CANCELLED) so shutdown is prompt.
-        stop_steps.store(true, std::sync::atomic::Ordering::Relaxed);
-    };
 
     let (health_reporter, health) = tonic_health::server::health_reporter();
     health_reporter
         .set_serving::<CoSimulationServer<CoSimService>>()
         .await;
+    let stop_steps = service.shutdown_flag();
+    let shutdown = async move {
+        shutdown.await;
+        // Health checks see NOT_SERVING while the server drains, and steps in flight stop at their
+        // next sub-step (undone, CANCELLED) so that shutdown is prompt.
+        health_reporter
+            .set_not_serving::<CoSimulationServer<CoSimService>>()
+            .await;
+        health_reporter
+            .set_service_status("", tonic_health::ServingStatus::NotServing)
+            .await;
+        stop_steps.store(true, std::sync::atomic::Ordering::Relaxed);
+    };
     let reflection = tonic_reflection::server::Builder::configure()
         .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)

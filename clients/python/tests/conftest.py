@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import tempfile
 import threading
 from pathlib import Path
 from typing import Iterator, List, Optional
@@ -35,14 +36,17 @@ class Server:
 
     def __init__(self, extra: Optional[List[str]] = None) -> None:
         cmd = [str(server_binary()), "serve", "--addr", "127.0.0.1:0", *(extra or [])]
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        # The server logs to stderr; a file (not a pipe nobody reads) can never fill up and block it.
+        self.log = tempfile.TemporaryFile(mode="w+")
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self.log, text=True)
         line: List[str] = []
         reader = threading.Thread(target=lambda: line.append(self.proc.stdout.readline() if self.proc.stdout else ""))
         reader.start()
         reader.join(timeout=60)
         if not line or not line[0].startswith("LISTENING "):
             self.proc.kill()
-            err = self.proc.stderr.read() if self.proc.stderr else ""
+            self.log.seek(0)
+            err = self.log.read()
             raise RuntimeError(f"server did not report LISTENING: {line!r} {err}")
         self.address = line[0].split()[1]
 
