@@ -851,3 +851,55 @@ async fn a_cancelled_step_is_undone() {
     assert_eq!(r.status, StepStatus::Ok as i32);
     server.stop().await;
 }
+
+/// Mean x velocity of the session's particles (all have the same mass in Taylor–Green).
+async fn mean_u(
+    c: &mut sph_cosim::service::proto::co_simulation_client::CoSimulationClient<
+        tonic::transport::Channel,
+    >,
+    s: &Session,
+) -> f64 {
+    let mut stream = c
+        .get_fields(proto::GetFieldsRequest {
+            session_id: s.id.clone(),
+            fields: vec!["u".into()],
+            stride: 1,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let (mut sum, mut n) = (0.0, 0usize);
+    while let Some(chunk) = stream.message().await.unwrap() {
+        sum += chunk.u.iter().sum::<f64>();
+        n += chunk.u.len();
+    }
+    sum / n as f64
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_force_input_acts_from_the_start_of_its_step_and_holds() {
+    // A uniform body force f changes the mean velocity by f·h per step of size h (the pair forces
+    // cancel in the mean, up to the tensile-instability control on negative pressures).
+    let server = TestServer::start(ServerOptions::default()).await;
+    let mut c = server.client().await;
+    let s = init(&mut c, tiny_tgv()).await;
+    let h = s.init.suggested_step;
+    let fx = s.vr("force_x");
+    let u0 = mean_u(&mut c, &s).await;
+    let r = c
+        .step(step_req(&s, 0.0, h, &[(fx, 2.0)]))
+        .await
+        .unwrap()
+        .into_inner();
+    let u1 = mean_u(&mut c, &s).await;
+    assert!(
+        ((u1 - u0) - 2.0 * h).abs() < 0.02 * 2.0 * h,
+        "mean u changed by {} over a step with f = 2, h = {h}",
+        u1 - u0
+    );
+    // The input holds for the next step, with no inputs listed.
+    c.step(step_req(&s, r.time, h, &[])).await.unwrap();
+    let u2 = mean_u(&mut c, &s).await;
+    assert!(((u2 - u1) - 2.0 * h).abs() < 0.02 * 2.0 * h, "{}", u2 - u1);
+    server.stop().await;
+}
