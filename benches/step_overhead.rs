@@ -4,7 +4,8 @@
 //!
 //!     cargo bench --bench step_overhead
 //!
-//! Prints the medians and the 90th percentiles, and the overhead (round trip minus in-process).
+//! Prints the medians and the 10th and 90th percentiles, a `GetVariables` round trip (the bare cost
+//! of a call), and the overhead (round trip minus in-process).
 //! Target: median round trip ≤ 0.3 ms.
 
 use std::time::{Duration, Instant};
@@ -114,6 +115,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 remote.push(dt);
             }
         }
+        // For the breakdown: a call that only reads (a blocking-thread hop, no solver work).
+        let mut reads = Vec::with_capacity(SAMPLES);
+        for k in 0..WARMUP + SAMPLES {
+            let t = Instant::now();
+            c.get_variables(proto::GetVariablesRequest {
+                session_id: init.session_id.clone(),
+                value_references: vec![0],
+            })
+            .await?;
+            if k >= WARMUP {
+                reads.push(t.elapsed());
+            }
+        }
+        report("gRPC GetVariables round trip", reads);
         let _ = stop.send(());
         let _ = server.await;
         Ok::<_, Box<dyn std::error::Error>>(report("gRPC Step round trip", remote))
