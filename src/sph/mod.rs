@@ -19,6 +19,7 @@ pub mod continuity;
 pub mod diagnostics;
 pub mod eos;
 pub mod free_surface;
+pub mod ghosts;
 pub mod kernel;
 pub mod momentum;
 pub mod neighbors;
