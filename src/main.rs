@@ -393,10 +393,7 @@ fn main() -> Result<()> {
         Command::Scenes => {
             println!("built-in scenes:");
             for s in BUILTIN_SCENES {
-                let desc = Scene::from_toml(s.source)
-                    .map(|sc| sc.description)
-                    .unwrap_or_default();
-                println!("  {:<18} {desc}", s.name);
+                println!("  {:<18} {}", s.name, s.description());
             }
             println!("validation cases:");
             for (name, reference) in CASES {

@@ -350,6 +350,16 @@ pub struct BuiltinScene {
     pub source: &'static str,
 }
 
+impl BuiltinScene {
+    /// The scene's one-line description (empty if the embedded file does not parse, which the
+    /// `every_builtin_scene_parses` test rules out).
+    pub fn description(&self) -> String {
+        Scene::from_toml(self.source)
+            .map(|sc| sc.description)
+            .unwrap_or_default()
+    }
+}
+
 /// The scenes embedded in the binary.
 pub const BUILTIN_SCENES: &[BuiltinScene] = &[
     BuiltinScene {

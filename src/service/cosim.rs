@@ -13,7 +13,7 @@ use tonic::{Request, Response, Status};
 use super::convert;
 use super::proto::{self, co_simulation_server::CoSimulation};
 use super::status::to_status;
-use crate::scene::{apply_overrides, builtin_source, Scene, BUILTIN_SCENES};
+use crate::scene::{apply_overrides, builtin_source, BUILTIN_SCENES};
 use crate::session::{SessionError, SessionManager, Simulation, StepStatus};
 
 /// The service state: the sessions and the message-size limit that sizes field chunks.
@@ -103,9 +103,7 @@ impl CoSimulation for CoSimService {
             .iter()
             .map(|s| proto::SceneInfo {
                 name: s.name.to_string(),
-                description: Scene::from_toml(s.source)
-                    .map(|sc| sc.description)
-                    .unwrap_or_default(),
+                description: s.description(),
             })
             .collect();
         scenes.sort_by(|a, b| a.name.cmp(&b.name));

@@ -15,6 +15,7 @@ use super::SessionError;
 use crate::math::{Real, Vector};
 use crate::scene::{Scene, VariableTarget};
 use crate::solver::{Solver, SolverState, StepError};
+use crate::sph::diagnostics::FluidDiagnostics;
 use crate::sph::eos;
 
 /// Particle field names [`Simulation::fields`] knows, in their fixed order.
@@ -103,6 +104,8 @@ pub struct Simulation {
     solver: Solver,
     /// The state at the start of the current communication step (buffers reused).
     rollback: SolverState,
+    /// The variable values at the start of the current communication step (buffer reused).
+    rollback_values: Vec<Real>,
     saved: BTreeMap<u64, SavedState>,
     next_state: u64,
     /// Set when a step failed in a way that leaves the state unknown; every later step is refused.
@@ -167,14 +170,14 @@ impl Simulation {
             gravity,
             solver,
             rollback,
+            rollback_values: Vec::new(),
             saved: BTreeMap::new(),
             next_state: 1,
             broken: None,
         };
         sim.apply_all();
         sim.refresh_outputs();
-        let outputs: Vec<Real> = sim.values.clone();
-        for (v, x) in sim.variables.vars_mut().iter_mut().zip(outputs) {
+        for (v, &x) in sim.variables.vars_mut().iter_mut().zip(&sim.values) {
             if v.causality == Causality::Output {
                 v.start = x;
             }
@@ -284,7 +287,7 @@ impl Simulation {
 
         let start = Instant::now();
         self.solver.save_into(&mut self.rollback);
-        let saved_values: Vec<Real> = self.values.clone();
+        self.rollback_values.clone_from(&self.values);
         for &(vr, x) in inputs {
             self.values[vr as usize] = x;
         }
@@ -296,26 +299,20 @@ impl Simulation {
         });
         let outcome = match result {
             Ok((_, false)) => {
-                self.values.copy_from_slice(&saved_values);
-                self.apply_all();
-                if let Err(err) = self.solver.restore(&self.rollback) {
-                    self.broken = Some(err.to_string());
-                    return Err(SessionError::Internal(format!("rollback failed: {err}")));
-                }
-                self.refresh_outputs();
+                self.roll_back("cancel")?;
                 return Err(SessionError::Cancelled(format!(
                     "step from t = {now:?} cancelled after {substeps} solver steps (caller gone or server \
                      shutting down); the session is back at t = {now:?}"
                 )));
             }
             Ok((_, true)) => {
-                self.refresh_outputs();
+                let diagnostics = self.refresh_outputs();
                 StepOutcome {
                     status: StepStatus::Ok,
                     message: String::new(),
                     substeps,
                     wall_seconds: start.elapsed().as_secs_f64(),
-                    diagnostics: self.diagnostics(),
+                    diagnostics,
                 }
             }
             Err(e) => {
@@ -327,17 +324,7 @@ impl Simulation {
                     "step from t = {now:?} by {step_size:e} discarded after {substeps} of its solver steps: {e}; \
                      the session is back at t = {now:?}"
                 );
-                self.values = saved_values;
-                self.apply_all();
-                let restored = self.solver.restore(&self.rollback);
-                if let Err(err) = restored {
-                    self.broken = Some(err.to_string());
-                    return Err(SessionError::Internal(format!(
-                        "rollback failed after `{e}`: {err}"
-                    )));
-                }
-                self.refresh_outputs();
-                let mut diagnostics = self.diagnostics();
+                let mut diagnostics = self.roll_back(&e.to_string())?;
                 diagnostics.guard = guard;
                 StepOutcome {
                     status: StepStatus::Discard,
@@ -437,11 +424,10 @@ impl Simulation {
             .ok_or_else(|| {
                 SessionError::NotFound(format!("no saved state `{state_id}` in this session"))
             })?;
-        let (solver, values) = (saved.solver.clone(), saved.values.clone());
         self.solver
-            .restore(&solver)
+            .restore(&saved.solver)
             .map_err(|e| SessionError::Internal(format!("restore: {e}")))?;
-        self.values = values;
+        self.values.clone_from(&saved.values);
         self.apply_all();
         self.refresh_outputs();
         self.broken = None;
@@ -514,7 +500,10 @@ impl Simulation {
 
     /// Diagnostics now.
     pub fn diagnostics(&self) -> StepDiagnostics {
-        let d = self.solver.diagnostics();
+        self.step_diagnostics(self.solver.diagnostics())
+    }
+
+    fn step_diagnostics(&self, d: FluidDiagnostics) -> StepDiagnostics {
         StepDiagnostics {
             max_speed_over_c0: d.max_speed / self.solver.config().fluid.c0,
             max_density_deviation: d.max_density_deviation,
@@ -616,7 +605,24 @@ impl Simulation {
         self.solver.set_body_force(self.gravity + force);
     }
 
-    fn refresh_outputs(&mut self) {
+    /// Puts back the state and the variable values of the start of the communication step (after
+    /// a guard failure or a cancel); returns the diagnostics there. A failed restore marks the
+    /// session broken.
+    fn roll_back(&mut self, why: &str) -> Result<StepDiagnostics, SessionError> {
+        self.values.clone_from(&self.rollback_values);
+        self.apply_all();
+        if let Err(err) = self.solver.restore(&self.rollback) {
+            self.broken = Some(err.to_string());
+            return Err(SessionError::Internal(format!(
+                "rollback failed after `{why}`: {err}"
+            )));
+        }
+        Ok(self.refresh_outputs())
+    }
+
+    /// Recomputes the output values from the solver (one pass over the particles) and returns the
+    /// step diagnostics of the same pass.
+    fn refresh_outputs(&mut self) -> StepDiagnostics {
         let d = self.solver.diagnostics();
         let t = self.solver.time();
         for v in self.variables.all() {
@@ -629,6 +635,7 @@ impl Simulation {
                 };
             }
         }
+        self.step_diagnostics(d)
     }
 }
 

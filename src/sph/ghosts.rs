@@ -99,6 +99,39 @@ mod tests {
         (fluid, ghosts)
     }
 
+    /// Ghost pressures with every fluid particle offered as a neighbour (brute force); returns the
+    /// pressures, the active flags and the active count.
+    fn shepard(
+        dx: Real,
+        ghost_pos: &[Vector],
+        ghost_acc: Vector,
+        body_force: Vector,
+        fluid_pos: &[Vector],
+        pressure: &[Real],
+        rho: Real,
+    ) -> (Vec<Real>, Vec<bool>, usize) {
+        let rhos = vec![rho; fluid_pos.len()];
+        let mut p = vec![Real::NAN; ghost_pos.len()];
+        let mut on = vec![false; ghost_pos.len()];
+        let n = ghost_pressure(
+            &WendlandC2::new(2.0 * dx),
+            GhostSample {
+                pos: ghost_pos,
+                acc: &vec![ghost_acc; ghost_pos.len()],
+            },
+            body_force,
+            FluidSample {
+                pos: fluid_pos,
+                pressure,
+                rho: &rhos,
+            },
+            |_, visit| (0..fluid_pos.len()).for_each(visit),
+            &mut p,
+            &mut on,
+        );
+        (p, on, n)
+    }
+
     #[test]
     fn hydrostatic_pressure_is_extended_exactly_into_the_wall() {
         // p_i = ρ g (H − y_i), f = (0, −g), a_j = 0: every term of the Shepard sum equals
@@ -106,25 +139,15 @@ mod tests {
         let (dx, rho, g, depth) = (0.05, 1000.0, 9.81, 1.0);
         let (fluid_pos, ghost_pos) = layout(dx, 20, 4, 12);
         let pressure: Vec<Real> = fluid_pos.iter().map(|p| rho * g * (depth - p.y)).collect();
-        let rhos = vec![rho; fluid_pos.len()];
-        let kernel = WendlandC2::new(2.0 * dx);
-        let mut p = vec![Real::NAN; ghost_pos.len()];
-        let mut on = vec![false; ghost_pos.len()];
-        let n = ghost_pressure(
-            &kernel,
-            GhostSample {
-                pos: &ghost_pos,
-                acc: &vec![Vector::zeros(); ghost_pos.len()],
-            },
-            Vector::new(0.0, -g),
-            FluidSample {
-                pos: &fluid_pos,
-                pressure: &pressure,
-                rho: &rhos,
-            },
-            |_, visit| (0..fluid_pos.len()).for_each(visit),
-            &mut p,
-            &mut on,
+        let f = Vector::new(0.0, -g);
+        let (p, on, n) = shepard(
+            dx,
+            &ghost_pos,
+            Vector::zeros(),
+            f,
+            &fluid_pos,
+            &pressure,
+            rho,
         );
         // The fourth row lies 2h from the first fluid row: W = 0 there, so it is inactive.
         assert_eq!(n, 36);
@@ -137,22 +160,14 @@ mod tests {
             );
         }
         // An accelerating wall adds ρ a·r_ij: a wall accelerating upward at g doubles the gradient.
-        let mut p2 = vec![0.0; ghost_pos.len()];
-        ghost_pressure(
-            &kernel,
-            GhostSample {
-                pos: &ghost_pos,
-                acc: &vec![Vector::new(0.0, g); ghost_pos.len()],
-            },
-            Vector::new(0.0, -g),
-            FluidSample {
-                pos: &fluid_pos,
-                pressure: &pressure,
-                rho: &rhos,
-            },
-            |_, visit| (0..fluid_pos.len()).for_each(visit),
-            &mut p2,
-            &mut on,
+        let (p2, _, _) = shepard(
+            dx,
+            &ghost_pos,
+            Vector::new(0.0, g),
+            f,
+            &fluid_pos,
+            &pressure,
+            rho,
         );
         for (((q, a), b), _) in ghost_pos
             .iter()
@@ -172,24 +187,14 @@ mod tests {
         let (fluid_pos, _) = layout(dx, 3, 0, 3);
         let ghosts = vec![Vector::new(5.0, 5.0), Vector::new(0.15, -0.05)];
         let pressure = vec![1.0; fluid_pos.len()];
-        let rhos = vec![1.0; fluid_pos.len()];
-        let mut p = vec![Real::NAN; 2];
-        let mut on = vec![true; 2];
-        let n = ghost_pressure(
-            &WendlandC2::new(2.0 * dx),
-            GhostSample {
-                pos: &ghosts,
-                acc: &[Vector::zeros(); 2],
-            },
+        let (p, on, n) = shepard(
+            dx,
+            &ghosts,
             Vector::zeros(),
-            FluidSample {
-                pos: &fluid_pos,
-                pressure: &pressure,
-                rho: &rhos,
-            },
-            |_, visit| (0..fluid_pos.len()).for_each(visit),
-            &mut p,
-            &mut on,
+            Vector::zeros(),
+            &fluid_pos,
+            &pressure,
+            1.0,
         );
         assert_eq!(n, 1);
         assert_eq!((on[0], p[0]), (false, 0.0));
