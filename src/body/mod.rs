@@ -1,9 +1,23 @@
-//! Solids (DESIGN layer 2): shapes and, with issue 4, ghost particles, rigid-body dynamics and forces.
-//!
-//! Only the geometry exists so far ([`shape`]); the solver does not use it yet.
+//! Solids (DESIGN layer 2): shapes, wall enclosures, rigid-body dynamics and the loads the fluid puts
+//! on them (spec §7–9). The ghost particles themselves live in the solver; this module says where
+//! they are at t = 0 and how each solid moves.
 
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+pub mod rigid;
 pub mod shape;
 
-pub use shape::Shape;
+pub use rigid::{BodyLoads, BodyState, Dof, Motion, RigidBody, WallCondition};
+pub use shape::{Shape, Walls};
+
+use crate::math::Vector;
+
+/// One solid as the solver receives it: its constants and its ghost positions at t = 0 (world frame,
+/// on the fluid lattice, spec §7).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolidSetup {
+    /// Dynamics, wall condition and initial state.
+    pub body: RigidBody,
+    /// Ghost positions at t = 0.
+    pub ghosts: Vec<Vector>,
+}

@@ -7,6 +7,10 @@
 
 use crate::math::{Real, Vector, PI};
 
+/// The fluid keeps this far from a solid's surface, in units of Δx (spec §7: Δx/2); the lattice
+/// points closer than that (outside the solid) are ghosts.
+pub const FLUID_CLEARANCE: Real = 0.5 * (1.0 - 1e-9);
+
 /// A solid's outline in its body frame.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Shape {
@@ -160,7 +164,10 @@ impl Shape {
 
     /// Ghost positions (spec §7): the points of the lattice (i + ½)Δx + `origin` that lie inside the
     /// solid placed at `position` with `angle`, no deeper than `depth` below its surface (use a depth
-    /// of at least the support radius 2h; an infinite depth fills the whole interior).
+    /// of at least the support radius 2h; an infinite depth fills the whole interior), and the
+    /// lattice points less than [`FLUID_CLEARANCE`]·Δx outside it, which the fluid does not take:
+    /// a curved surface would otherwise leave holes in the support (9 % of it next to a disc of
+    /// radius 6Δx, measured).
     pub fn ghost_lattice(
         &self,
         dx: Real,
@@ -187,7 +194,7 @@ impl Shape {
             for i in i0..=i1 {
                 let p = origin + Vector::new((i as Real + 0.5) * dx, (j as Real + 0.5) * dx);
                 let d = self.signed_distance(to_body(p));
-                if d < 0.0 && d >= -depth {
+                if d < FLUID_CLEARANCE * dx && d >= -depth {
                     out.push(p);
                 }
             }
@@ -401,5 +408,66 @@ mod tests {
                 }
             }
         }
+    }
+}
+
+/// A rectangular enclosure of walls around the fluid box [min, max]: each side present or not
+/// (an open-top tank has left, right and bottom; a channel bottom and top). The walls are as thick
+/// as the ghost depth and meet at filled corners.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Walls {
+    /// Lower corner of the fluid box.
+    pub min: Vector,
+    /// Upper corner of the fluid box.
+    pub max: Vector,
+    /// Which walls exist: left, right, bottom, top.
+    pub sides: [bool; 4],
+}
+
+impl Walls {
+    /// How far `p` is inside the fluid box from the nearest present wall (negative beyond a wall).
+    pub fn clearance(&self, p: Vector) -> Real {
+        let d = [
+            p.x - self.min.x,
+            self.max.x - p.x,
+            p.y - self.min.y,
+            self.max.y - p.y,
+        ];
+        d.iter()
+            .zip(self.sides)
+            .filter(|(_, on)| *on)
+            .map(|(d, _)| *d)
+            .fold(Real::INFINITY, Real::min)
+    }
+
+    /// The box that walls of thickness `depth` occupy together with the fluid box.
+    fn outer(&self, depth: Real) -> (Vector, Vector) {
+        let s = self.sides;
+        let grow = |on: bool| if on { depth } else { 0.0 };
+        (
+            self.min - Vector::new(grow(s[0]), grow(s[2])),
+            self.max + Vector::new(grow(s[1]), grow(s[3])),
+        )
+    }
+
+    /// Ghost positions: the lattice points (i + ½)Δx + `origin` in the walls, `depth` thick
+    /// (at least 2h).
+    pub fn ghost_lattice(&self, dx: Real, origin: Vector, depth: Real) -> Vec<Vector> {
+        let (lo, hi) = self.outer(depth);
+        let i0 = ((lo.x - origin.x) / dx - 0.5).floor() as i64;
+        let i1 = ((hi.x - origin.x) / dx + 0.5).ceil() as i64;
+        let j0 = ((lo.y - origin.y) / dx - 0.5).floor() as i64;
+        let j1 = ((hi.y - origin.y) / dx + 0.5).ceil() as i64;
+        let mut out = Vec::new();
+        for j in j0..=j1 {
+            for i in i0..=i1 {
+                let p = origin + Vector::new((i as Real + 0.5) * dx, (j as Real + 0.5) * dx);
+                let inside_outer = p.x > lo.x && p.x < hi.x && p.y > lo.y && p.y < hi.y;
+                if inside_outer && self.clearance(p) < FLUID_CLEARANCE * dx {
+                    out.push(p);
+                }
+            }
+        }
+        out
     }
 }

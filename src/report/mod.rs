@@ -2,3 +2,4 @@
 //! and its wall time.
 
 pub mod validation;
+pub mod solid_cases;

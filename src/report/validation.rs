@@ -7,6 +7,7 @@ use serde::Serialize;
 
 use crate::math::{Real, Vector, PI};
 use crate::scene::{Region, Scene, SceneError};
+use super::solid_cases;
 use crate::solver::{Integrator, Solver, SolverError, StepError};
 
 /// The cases `validate` knows, with the reference each compares against.
@@ -18,6 +19,22 @@ pub const CASES: &[(&str, &str)] = &[
     (
         "elliptical_drop",
         "incompressible elliptical-drop ODE dA/dt = A^2 (a^4-1)/(a^4+1), da/dt = -a A (Monaghan 1994, J. Comput. Phys. 110:399)",
+    ),
+    (
+        "hydrostatic",
+        "hydrostatic bottom pressure rho0 g H and fluid at rest",
+    ),
+    (
+        "dam_break",
+        "surge-front position Z(T) of a collapsing column, n^2 = 2 (Martin & Moyce 1952, Phil. Trans. R. Soc. A 244:312)",
+    ),
+    (
+        "cavity",
+        "centre-line velocities of the lid-driven cavity (Ghia, Ghia & Shin 1982, J. Comput. Phys. 48:387)",
+    ),
+    (
+        "floating_body",
+        "Archimedes: equilibrium draft rho_s/rho_f * height of a floating box",
     ),
 ];
 
@@ -117,17 +134,27 @@ pub fn run_case(
     let scene = Scene::load(name, &options.scene_overrides())?;
     let mut solver = Solver::new(scene.solver_config(), scene.particles())?;
     let mut metrics = BTreeMap::new();
-    let end = match name {
-        "taylor_green" => 1.0,
-        _ => 0.0076,
-    };
-    if name == "elliptical_drop" {
-        drop_surface_metrics(&scene, &solver, &mut metrics);
-    }
-    solver.advance_to(end, |s| progress(s, end))?;
     match name {
-        "taylor_green" => taylor_green_metrics(&scene, &solver, &mut metrics),
-        _ => drop_metrics(&scene, &solver, &mut metrics),
+        "hydrostatic" => solid_cases::hydrostatic(&scene, &mut solver, &mut progress, &mut metrics)?,
+        "dam_break" => solid_cases::dam_break(&scene, &mut solver, &mut progress, &mut metrics)?,
+        "cavity" => solid_cases::cavity(&scene, &mut solver, &mut progress, &mut metrics)?,
+        "floating_body" => {
+            solid_cases::floating_body(&scene, &mut solver, &mut progress, &mut metrics)?
+        }
+        _ => {
+            let end = match name {
+                "taylor_green" => 1.0,
+                _ => 0.0076,
+            };
+            if name == "elliptical_drop" {
+                drop_surface_metrics(&scene, &solver, &mut metrics);
+            }
+            solver.advance_to(end, |s| progress(s, end))?;
+            match name {
+                "taylor_green" => taylor_green_metrics(&scene, &solver, &mut metrics),
+                _ => drop_metrics(&scene, &solver, &mut metrics),
+            }
+        }
     }
     let wall = start.elapsed().as_secs_f64();
     let stats = *solver.stats();

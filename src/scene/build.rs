@@ -2,7 +2,7 @@
 
 use super::{InitialFlow, Region, Scene};
 use crate::math::{Real, Vector, PI};
-use crate::solver::{Pipeline, SolverConfig};
+use crate::solver::{Pipeline, RelaxationZone, SolidPasses, SolverConfig};
 use crate::sph::eos;
 use crate::sph::neighbors::SearchBox;
 use crate::sph::particles::ParticleSet;
@@ -47,6 +47,24 @@ impl Scene {
                 free_surface,
             }),
             integrator: n.integrator,
+            solids: (!self.body.is_empty()).then(|| {
+                let setups = self.solids();
+                SolidPasses {
+                    solids: setups.len(),
+                    ghosts: setups.iter().map(|s| s.ghosts.len()).sum(),
+                    moving: setups.iter().any(|s| !s.body.is_static()),
+                    free: setups.iter().any(|s| s.body.has_free_dof()),
+                    no_slip: setups
+                        .iter()
+                        .any(|s| s.body.wall == crate::body::WallCondition::NoSlip),
+                }
+            }),
+            relaxation: self.stream.as_ref().map(|z| RelaxationZone {
+                x0: z.x0,
+                x1: z.x1,
+                velocity: Vector::new(z.velocity[0], z.velocity[1]),
+                time: z.relaxation_time,
+            }),
         }
     }
 
@@ -68,7 +86,17 @@ impl Scene {
             max_density_deviation: self.fluid.max_density_deviation,
             skin_fraction: self.numerics.neighbour_skin,
             reorder_interval: self.numerics.reorder_interval,
+            solids: self.solids(),
+            added_mass_floor: self.added_mass_floor(),
         }
+    }
+
+    /// The acceleration scale below which the added-mass watch ignores a body's oscillation:
+    /// a tenth of max(|g|, U_ref²/Δx).
+    pub fn added_mass_floor(&self) -> Real {
+        let f = &self.fluid;
+        let g = Vector::new(f.gravity[0], f.gravity[1]).norm();
+        0.1 * g.max(f.reference_velocity * f.reference_velocity / self.dx())
     }
 
     /// The height of the fluid's top along −g: max over the regions of −ĝ·x (0 without gravity).
@@ -116,6 +144,7 @@ impl Scene {
                     (Vector::zeros(), 0.0)
                 }
             }
+            InitialFlow::Uniform { velocity } => (Vector::new(velocity[0], velocity[1]), 0.0),
             InitialFlow::TaylorGreen => {
                 let l = self.domain.max[0] - self.domain.min[0];
                 let k = 2.0 * PI / l;
@@ -154,6 +183,7 @@ impl Scene {
         let mut out = ParticleSet::default();
         let mut seen = std::collections::BTreeSet::new();
         let origin = Vector::new(self.domain.min[0], self.domain.min[1]);
+        let placed: Vec<_> = self.body.iter().map(|b| b.placed()).collect();
         for region in &self.region {
             let (lo, hi, anchor) = match region {
                 Region::Rectangle { min, max } => (
@@ -187,7 +217,7 @@ impl Scene {
                         (x.x / dx * 4.0).round() as i64,
                         (x.y / dx * 4.0).round() as i64,
                     );
-                    if inside && seen.insert(key) {
+                    if inside && self.clear_of_solids(x, &placed) && seen.insert(key) {
                         let (u, p) = self.initial_state(x);
                         // Gauge pressure p: the equation of state's p_b is on top of it.
                         let rho = eos::density(&fluid, p + fluid.background_pressure);

@@ -5,8 +5,11 @@
 
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+pub mod bodies;
 pub mod build;
 pub mod validate;
+
+pub use bodies::{BodyDecl, DofDecl, ShapeDecl};
 
 use serde::{Deserialize, Serialize};
 
@@ -42,6 +45,26 @@ pub struct Scene {
     /// step and parameters it may override at `Init`. The built-in outputs are always there.
     #[serde(default)]
     pub variable: Vec<VariableDecl>,
+    /// Solids: walls, obstacles, floating and driven bodies (`[[body]]`, spec §7–9).
+    #[serde(default)]
+    pub body: Vec<BodyDecl>,
+    /// A uniform oncoming stream kept by a relaxation zone (`[stream]`), for flows past bodies.
+    pub stream: Option<StreamSection>,
+}
+
+/// `[stream]`: a periodic channel's free stream U∞, restored in the band x0 ≤ x ≤ x1 after every
+/// step (the flow leaving the body's wake is relaxed back to U∞ before it re-enters).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StreamSection {
+    /// U∞.
+    pub velocity: [Real; 2],
+    /// Start of the relaxation band.
+    pub x0: Real,
+    /// End of the relaxation band.
+    pub x1: Real,
+    /// Relaxation time τ (s).
+    pub relaxation_time: Real,
 }
 
 /// The causality a scene may declare (outputs are the engine's, not declared).
@@ -68,6 +91,12 @@ pub enum VariableTarget {
     BodyForceX,
     /// y component of a uniform body force per unit mass added to gravity (m/s²); an input.
     BodyForceY,
+    /// The x velocity of the solid named by `body`, whose `motion.x` is `input` (m/s); an input.
+    BodyVelocityX,
+    /// The y velocity of the solid named by `body`, whose `motion.y` is `input` (m/s); an input.
+    BodyVelocityY,
+    /// The angular velocity of the solid named by `body`, whose `motion.angle` is `input` (rad/s).
+    BodyAngularVelocity,
 }
 
 /// The outputs every scene has, in value-reference order (declared names must not repeat them).
@@ -84,7 +113,11 @@ impl VariableTarget {
         match self {
             Self::Viscosity => (0.0, Real::INFINITY),
             Self::SoundSpeed | Self::MaxDensityDeviation => (Real::MIN_POSITIVE, Real::INFINITY),
-            Self::BodyForceX | Self::BodyForceY => (Real::NEG_INFINITY, Real::INFINITY),
+            Self::BodyForceX
+            | Self::BodyForceY
+            | Self::BodyVelocityX
+            | Self::BodyVelocityY
+            | Self::BodyAngularVelocity => (Real::NEG_INFINITY, Real::INFINITY),
         }
     }
 
@@ -95,6 +128,8 @@ impl VariableTarget {
             Self::SoundSpeed => "m/s",
             Self::MaxDensityDeviation => "1",
             Self::BodyForceX | Self::BodyForceY => "m/s2",
+            Self::BodyVelocityX | Self::BodyVelocityY => "m/s",
+            Self::BodyAngularVelocity => "rad/s",
         }
     }
 
@@ -104,7 +139,11 @@ impl VariableTarget {
             Self::Viscosity | Self::SoundSpeed | Self::MaxDensityDeviation => {
                 DeclaredCausality::Parameter
             }
-            Self::BodyForceX | Self::BodyForceY => DeclaredCausality::Input,
+            Self::BodyForceX
+            | Self::BodyForceY
+            | Self::BodyVelocityX
+            | Self::BodyVelocityY
+            | Self::BodyAngularVelocity => DeclaredCausality::Input,
         }
     }
 
@@ -114,7 +153,7 @@ impl VariableTarget {
             Self::Viscosity => Some(scene.fluid.viscosity),
             Self::SoundSpeed => Some(scene.fluid.sound_speed),
             Self::MaxDensityDeviation => Some(scene.fluid.max_density_deviation),
-            Self::BodyForceX | Self::BodyForceY => None,
+            _ => None,
         }
     }
 
@@ -124,7 +163,7 @@ impl VariableTarget {
             Self::Viscosity => scene.fluid.viscosity = value,
             Self::SoundSpeed => scene.fluid.sound_speed = value,
             Self::MaxDensityDeviation => scene.fluid.max_density_deviation = value,
-            Self::BodyForceX | Self::BodyForceY => {}
+            _ => {}
         }
     }
 }
@@ -151,6 +190,20 @@ pub struct VariableDecl {
     /// Human-readable description.
     #[serde(default)]
     pub description: String,
+    /// Body targets: the `[[body]]` name.
+    pub body: Option<String>,
+}
+
+impl VariableTarget {
+    /// The DOF (0 = x, 1 = y, 2 = θ) of a body target.
+    pub fn body_dof(self) -> Option<usize> {
+        match self {
+            Self::BodyVelocityX => Some(0),
+            Self::BodyVelocityY => Some(1),
+            Self::BodyAngularVelocity => Some(2),
+            _ => None,
+        }
+    }
 }
 
 impl VariableDecl {
@@ -244,6 +297,11 @@ pub enum InitialFlow {
     /// Taylor–Green vortex on the (square) domain, amplitude U_ref (spec §12):
     /// u = −U cos(2πx/L) sin(2πy/L), v = U sin(2πx/L) cos(2πy/L), p = −(ρ0U²/4)(cos 4πx/L + cos 4πy/L).
     TaylorGreen,
+    /// A uniform velocity everywhere (a free stream at t = 0), p = 0.
+    Uniform {
+        /// The velocity.
+        velocity: [Real; 2],
+    },
     /// Monaghan's elliptical drop (spec §12): u = −A0 x, v = A0 y about the centre of the first
     /// (circular) region, p = ρ0 A0²/2 (R² − r²).
     EllipticalDrop {
@@ -369,6 +427,22 @@ pub const BUILTIN_SCENES: &[BuiltinScene] = &[
     BuiltinScene {
         name: "elliptical_drop",
         source: include_str!("../../cases/elliptical_drop.toml"),
+    },
+    BuiltinScene {
+        name: "hydrostatic",
+        source: include_str!("../../cases/hydrostatic.toml"),
+    },
+    BuiltinScene {
+        name: "dam_break",
+        source: include_str!("../../cases/dam_break.toml"),
+    },
+    BuiltinScene {
+        name: "cavity",
+        source: include_str!("../../cases/cavity.toml"),
+    },
+    BuiltinScene {
+        name: "floating_body",
+        source: include_str!("../../cases/floating_body.toml"),
     },
 ];
 

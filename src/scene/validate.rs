@@ -148,6 +148,7 @@ impl Scene {
 
         match &self.initial {
             InitialFlow::Rest => {}
+            InitialFlow::Uniform { velocity } => finite("initial.velocity", velocity)?,
             InitialFlow::TaylorGreen => {
                 let lx = d.max[0] - d.min[0];
                 let ly = d.max[1] - d.min[1];
@@ -206,7 +207,38 @@ impl Scene {
             return Err(invalid("numerics.reorder_interval", "must be at least 1"));
         }
         positive("time.end", self.time.end)?;
+        self.validate_bodies()?;
         self.validate_variables()
+    }
+
+    /// `[[body]]` and `[stream]`: each body's fields, unique names, and a stream band inside the
+    /// domain along a periodic x axis.
+    fn validate_bodies(&self) -> Result<(), SceneError> {
+        for (k, b) in self.body.iter().enumerate() {
+            let field = format!("body[{k}]");
+            b.validate(&field)?;
+            if self.body[..k].iter().any(|o| o.name == b.name) {
+                return Err(invalid(
+                    format!("{field}.name"),
+                    format!("`{}` is used by another body", b.name),
+                ));
+            }
+        }
+        if let Some(z) = &self.stream {
+            finite("stream.velocity", &z.velocity)?;
+            positive("stream.relaxation_time", z.relaxation_time)?;
+            let d = &self.domain;
+            if !(z.x0.is_finite() && z.x1.is_finite() && d.min[0] <= z.x0 && z.x0 < z.x1 && z.x1 <= d.max[0]) {
+                return Err(invalid(
+                    "stream.x1",
+                    format!(
+                        "the band [{}, {}] must be non-empty and inside the domain's x range [{}, {}]",
+                        z.x0, z.x1, d.min[0], d.max[0]
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// `[[variable]]`: unique well-formed names, causality matching the target, ranges that hold the
@@ -234,13 +266,61 @@ impl Scene {
                     format!("`{}` is declared twice", v.name),
                 ));
             }
-            if targets.contains(&v.target) {
+            if let Some(dof) = v.target.body_dof() {
+                let Some(b) = v
+                    .body
+                    .as_ref()
+                    .and_then(|name| self.body.iter().find(|b| &b.name == name))
+                else {
+                    return Err(invalid(
+                        field("body"),
+                        format!(
+                            "target {:?} needs `body` naming a [[body]] (got {:?})",
+                            v.target, v.body
+                        ),
+                    ));
+                };
+                let law = [b.motion.x, b.motion.y, b.motion.angle][dof];
+                if law != super::DofDecl::Input {
+                    return Err(invalid(
+                        field("target"),
+                        format!(
+                            "body `{}` has motion.{} = {law:?}, not `input`",
+                            b.name,
+                            ["x", "y", "angle"][dof]
+                        ),
+                    ));
+                }
+                if targets.iter().any(|(t, n)| *t == v.target && *n == v.body) {
+                    return Err(invalid(
+                        field("target"),
+                        format!("{:?} of `{}` is driven by another variable already", v.target, b.name),
+                    ));
+                }
+                targets.push((v.target, v.body.clone()));
+                if v.causality != v.target.causality() {
+                    return Err(invalid(field("causality"), "a body velocity is an input"));
+                }
+                let (lo, hi) = v.range();
+                let value = v.start.unwrap_or(0.0);
+                if !(lo <= value && value <= hi) {
+                    return Err(invalid(
+                        field("start"),
+                        format!("start value {value} is outside [{lo}, {hi}]"),
+                    ));
+                }
+                continue;
+            }
+            if v.body.is_some() {
+                return Err(invalid(field("body"), "applies to body targets only"));
+            }
+            if targets.iter().any(|(t, _)| *t == v.target) {
                 return Err(invalid(
                     field("target"),
                     format!("{:?} is driven by another variable already", v.target),
                 ));
             }
-            targets.push(v.target);
+            targets.push((v.target, None));
             if v.causality != v.target.causality() {
                 return Err(invalid(
                     field("causality"),

@@ -146,7 +146,7 @@ impl CoSimulation for CoSimService {
                 suggested_step: sim.suggested_step(),
                 passes: sim.passes().into_iter().map(String::from).collect(),
                 fluid_particles: sim.fluid_particles() as u64,
-                ghost_particles: 0,
+                ghost_particles: sim.ghost_particles() as u64,
             };
             let session_id = manager.insert(sim)?;
             eprintln!(
@@ -212,7 +212,7 @@ impl CoSimulation for CoSimService {
                 message: outcome.message,
                 time: sim.time(),
                 outputs: convert::values(&sim.outputs()),
-                bodies: Vec::new(),
+                bodies: sim.body_reports().iter().map(convert::body_forces).collect(),
                 substeps: outcome.substeps,
                 wall_seconds: outcome.wall_seconds,
                 diagnostics: Some(convert::diagnostics(&outcome.diagnostics)),
@@ -230,16 +230,28 @@ impl CoSimulation for CoSimService {
         let id = r.session_id.clone();
         let reply = self
             .on_session(&id, move |sim| {
-                if !r.body.is_empty() {
+                let reports = sim.body_reports();
+                let bodies: Vec<_> = reports
+                    .iter()
+                    .filter(|b| r.body.is_empty() || b.name == r.body)
+                    .map(convert::body_forces)
+                    .collect();
+                if !r.body.is_empty() && bodies.is_empty() {
+                    let names: Vec<&str> = reports.iter().map(|b| b.name.as_str()).collect();
                     return Err(SessionError::NotFound(format!(
-                        "scene `{}` has no body named `{}` (it has no bodies)",
+                        "scene `{}` has no body named `{}` (its bodies: {})",
                         sim.scene().name,
-                        r.body
+                        r.body,
+                        if names.is_empty() {
+                            "none".to_string()
+                        } else {
+                            names.join(", ")
+                        }
                     )));
                 }
                 Ok(proto::GetForcesResponse {
                     time: sim.time(),
-                    bodies: Vec::new(),
+                    bodies,
                 })
             })
             .await?;

@@ -15,7 +15,9 @@ pub mod snapshot;
 pub mod variables;
 
 pub use manager::{Limits, SessionManager};
-pub use simulation::{FieldArrays, Simulation, StepDiagnostics, StepOutcome, StepStatus};
+pub use simulation::{
+    BodyReport, FieldArrays, Simulation, StepDiagnostics, StepOutcome, StepStatus,
+};
 pub use variables::{Binding, Causality, Variable, VariableTable};
 
 /// Why a session request was refused; the service maps each kind to one gRPC status code.

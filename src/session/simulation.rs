@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 
 use super::snapshot::{self, ExportedState};
-use super::variables::{Binding, Causality, EngineOutput, Variable, VariableTable};
+use super::variables::{Binding, BodyQuantity, Causality, EngineOutput, Variable, VariableTable};
 use super::SessionError;
 use crate::math::{Real, Vector};
 use crate::scene::{Scene, VariableTarget};
@@ -205,6 +205,11 @@ impl Simulation {
         self.solver.particles().len()
     }
 
+    /// Number of ghost particles of the scene's solids.
+    pub fn ghost_particles(&self) -> usize {
+        self.solver.boundary().map_or(0, |b| b.len())
+    }
+
     /// The active solver passes, in order.
     pub fn passes(&self) -> Vec<&'static str> {
         self.solver.pipeline().pass_names()
@@ -319,6 +324,7 @@ impl Simulation {
                 let guard = match &e {
                     StepError::Unstable { quantity, .. } => quantity.name().to_string(),
                     StepError::BadTimeStep { .. } => "time_step".to_string(),
+                    StepError::AddedMass { .. } => "added_mass".to_string(),
                 };
                 let message = format!(
                     "step from t = {now:?} by {step_size:e} discarded after {substeps} of its solver steps: {e}; \
@@ -599,7 +605,10 @@ impl Simulation {
                 }
                 Binding::Declared(VariableTarget::BodyForceX) => force.x = x,
                 Binding::Declared(VariableTarget::BodyForceY) => force.y = x,
-                Binding::Output(_) => {}
+                Binding::BodyInput { solid, dof } => {
+                    self.solver.set_body_input(solid as usize, dof as usize, x)
+                }
+                Binding::Declared(_) | Binding::Output(_) => {}
             }
         }
         self.solver.set_body_force(self.gravity + force);
@@ -632,10 +641,66 @@ impl Simulation {
                     EngineOutput::KineticEnergy => d.kinetic_energy,
                     EngineOutput::MaxSpeed => d.max_speed,
                     EngineOutput::MaxDensityDeviation => d.max_density_deviation,
+                    EngineOutput::Body { solid, quantity } => self
+                        .body_report(solid as usize)
+                        .map_or(Real::NAN, |r| r.value(quantity)),
                 };
             }
         }
         self.step_diagnostics(d)
+    }
+
+    /// The state and loads of solid k now (`None` past the last solid).
+    pub fn body_report(&self, k: usize) -> Option<BodyReport> {
+        let b = self.solver.boundary()?;
+        let s = b.solids.get(k)?;
+        Some(BodyReport {
+            name: s.body.name.clone(),
+            state: s.state,
+            loads: s.loads,
+        })
+    }
+
+    /// Every solid's state and loads, in scene order.
+    pub fn body_reports(&self) -> Vec<BodyReport> {
+        let n = self.solver.boundary().map_or(0, |b| b.solids.len());
+        (0..n).filter_map(|k| self.body_report(k)).collect()
+    }
+}
+
+/// A solid's pose, velocities and loads, as the interface reports them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodyReport {
+    /// The solid's name.
+    pub name: String,
+    /// Pose and velocities of the centre of mass.
+    pub state: crate::body::BodyState,
+    /// Force, torque and power at the last evaluation.
+    pub loads: crate::body::BodyLoads,
+}
+
+impl BodyReport {
+    /// The value of one output quantity.
+    pub fn value(&self, q: BodyQuantity) -> Real {
+        let (s, l) = (&self.state, &self.loads);
+        match q {
+            BodyQuantity::X => s.pos.x,
+            BodyQuantity::Y => s.pos.y,
+            BodyQuantity::Angle => s.angle,
+            BodyQuantity::Vx => s.vel.x,
+            BodyQuantity::Vy => s.vel.y,
+            BodyQuantity::Omega => s.omega,
+            BodyQuantity::Fx => l.force.x,
+            BodyQuantity::Fy => l.force.y,
+            BodyQuantity::Torque => l.torque,
+            BodyQuantity::Power => l.power,
+            BodyQuantity::FxPressure => l.pressure_force.x,
+            BodyQuantity::FyPressure => l.pressure_force.y,
+            BodyQuantity::FxViscous => l.viscous_force.x,
+            BodyQuantity::FyViscous => l.viscous_force.y,
+            BodyQuantity::TorquePressure => l.pressure_torque,
+            BodyQuantity::TorqueViscous => l.viscous_torque,
+        }
     }
 }
 

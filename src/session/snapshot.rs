@@ -16,11 +16,14 @@
 //!   reorder    u64      steps since the last cell reordering
 //!   n          u64      particles, then per field n entries:
 //!              pos (2 f64), vel (2 f64), rho (f64), mass (f64), id (u32), acc (2 f64), drho (f64)
+//!   solids     u32 count (version 2), then per solid 19 f64: the state x, y, θ, V_x, V_y, ω,
+//!              a_x, a_y, α and the loads F_x, F_y, Fp_x, Fp_y, Fv_x, Fv_y, T, T_p, T_v, P
 //! checksum     u64      FNV-1a 64 of every byte before it
 //! ```
 //! A string is a u32 byte length and UTF-8 bytes. FNV-1a changes its state bijectively with every
 //! byte, so any single corrupted byte changes the checksum.
 
+use crate::body::{BodyLoads, BodyState};
 use crate::math::{Real, Vector};
 use crate::scene::validate::MAX_PARTICLES;
 use crate::solver::SolverState;
@@ -28,8 +31,8 @@ use crate::sph::particles::ParticleSet;
 
 /// First bytes of every exported state.
 pub const MAGIC: &[u8; 8] = b"SPHCOSIM";
-/// The version this build writes and the only one it reads.
-pub const FORMAT_VERSION: u32 = 1;
+/// The version this build writes. It also reads version 1 (no solids).
+pub const FORMAT_VERSION: u32 = 2;
 const MAX_STRING: usize = 16 << 20;
 
 /// What an exported state holds.
@@ -112,6 +115,35 @@ pub fn encode(state: &ExportedState) -> Vec<u8> {
     }
     put_vectors(&mut payload, &p.acc);
     put_f64s(&mut payload, p.drho.iter().copied());
+    let solver = &state.solver;
+    payload.extend_from_slice(&(solver.bodies.len() as u32).to_le_bytes());
+    for (b, l) in solver.bodies.iter().zip(&solver.loads) {
+        put_f64s(
+            &mut payload,
+            [
+                b.pos.x,
+                b.pos.y,
+                b.angle,
+                b.vel.x,
+                b.vel.y,
+                b.omega,
+                b.acc.x,
+                b.acc.y,
+                b.alpha,
+                l.force.x,
+                l.force.y,
+                l.pressure_force.x,
+                l.pressure_force.y,
+                l.viscous_force.x,
+                l.viscous_force.y,
+                l.torque,
+                l.pressure_torque,
+                l.viscous_torque,
+                l.power,
+            ]
+            .into_iter(),
+        );
+    }
 
     let mut out = Vec::with_capacity(payload.len() + 28);
     out.extend_from_slice(MAGIC);
@@ -191,7 +223,7 @@ pub fn decode(bytes: &[u8]) -> Result<ExportedState, SnapshotError> {
         at: MAGIC.len(),
     };
     let version = r.u32("the version")?;
-    if version != FORMAT_VERSION {
+    if version != FORMAT_VERSION && version != 1 {
         return Err(SnapshotError::Version { found: version });
     }
     let len = r.u64("the payload length")?;
@@ -245,6 +277,37 @@ pub fn decode(bytes: &[u8]) -> Result<ExportedState, SnapshotError> {
         acc: r.vectors(n, "accelerations")?,
         drho: r.f64s(n, "density rates")?,
     };
+    let mut bodies = Vec::new();
+    let mut loads = Vec::new();
+    if version >= 2 {
+        let nb = r.u32("the solid count")? as usize;
+        if nb.saturating_mul(19 * 8) > body_end - r.at {
+            return Err(SnapshotError::Corrupt(format!(
+                "{nb} solids do not fit the payload"
+            )));
+        }
+        for _ in 0..nb {
+            let v = r.f64s(19, "a solid")?;
+            let vec2 = |k: usize| Vector::new(v[k], v[k + 1]);
+            bodies.push(BodyState {
+                pos: vec2(0),
+                angle: v[2],
+                vel: vec2(3),
+                omega: v[5],
+                acc: vec2(6),
+                alpha: v[8],
+            });
+            loads.push(BodyLoads {
+                force: vec2(9),
+                pressure_force: vec2(11),
+                viscous_force: vec2(13),
+                torque: v[15],
+                pressure_torque: v[16],
+                viscous_torque: v[17],
+                power: v[18],
+            });
+        }
+    }
     if r.at != body_end {
         return Err(SnapshotError::Corrupt(format!(
             "{} bytes left over after the particles",
@@ -260,6 +323,8 @@ pub fn decode(bytes: &[u8]) -> Result<ExportedState, SnapshotError> {
             time,
             steps,
             since_reorder,
+            bodies,
+            loads,
         },
     })
 }
@@ -289,6 +354,17 @@ mod tests {
                 time: 0.1 + 0.2,
                 steps: 7,
                 since_reorder: 3,
+                bodies: vec![BodyState {
+                    pos: Vector::new(0.5, 0.25),
+                    angle: 0.1,
+                    omega: -2.0,
+                    ..Default::default()
+                }],
+                loads: vec![BodyLoads {
+                    force: Vector::new(3.0, -1.0),
+                    power: 0.5,
+                    ..Default::default()
+                }],
             },
         }
     }
@@ -314,8 +390,8 @@ mod tests {
             decode(b"PK\x03\x04 a zip file"),
             Err(SnapshotError::Foreign)
         );
-        let mut v2 = bytes.clone();
-        v2[8] = 2;
-        assert_eq!(decode(&v2), Err(SnapshotError::Version { found: 2 }));
+        let mut v3 = bytes.clone();
+        v3[8] = 3;
+        assert_eq!(decode(&v3), Err(SnapshotError::Version { found: 3 }));
     }
 }

@@ -30,6 +30,127 @@ pub enum EngineOutput {
     MaxSpeed,
     /// max |ρ/ρ0 − 1| over the fluid.
     MaxDensityDeviation,
+    /// A quantity of solid `solid` (scene order): `<name>.<quantity>`.
+    Body {
+        /// Index of the solid.
+        solid: u16,
+        /// Which quantity.
+        quantity: BodyQuantity,
+    },
+}
+
+/// The outputs every solid has (spec §8, §9; issue 4's interface list).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BodyQuantity {
+    /// x of the centre of mass.
+    X,
+    /// y of the centre of mass.
+    Y,
+    /// Angle.
+    Angle,
+    /// V_x.
+    Vx,
+    /// V_y.
+    Vy,
+    /// ω.
+    Omega,
+    /// F_x on the solid.
+    Fx,
+    /// F_y on the solid.
+    Fy,
+    /// Torque about the centre of mass.
+    Torque,
+    /// Power spent on the fluid.
+    Power,
+    /// Pressure part of F_x.
+    FxPressure,
+    /// Pressure part of F_y.
+    FyPressure,
+    /// Viscous part of F_x.
+    FxViscous,
+    /// Viscous part of F_y.
+    FyViscous,
+    /// Pressure part of the torque.
+    TorquePressure,
+    /// Viscous part of the torque.
+    TorqueViscous,
+}
+
+impl BodyQuantity {
+    /// Every quantity, in value-reference order.
+    pub const ALL: [Self; 16] = [
+        Self::X,
+        Self::Y,
+        Self::Angle,
+        Self::Vx,
+        Self::Vy,
+        Self::Omega,
+        Self::Fx,
+        Self::Fy,
+        Self::Torque,
+        Self::Power,
+        Self::FxPressure,
+        Self::FyPressure,
+        Self::FxViscous,
+        Self::FyViscous,
+        Self::TorquePressure,
+        Self::TorqueViscous,
+    ];
+
+    /// The name suffix after `<body>.`.
+    pub fn suffix(self) -> &'static str {
+        match self {
+            Self::X => "x",
+            Self::Y => "y",
+            Self::Angle => "angle",
+            Self::Vx => "vx",
+            Self::Vy => "vy",
+            Self::Omega => "omega",
+            Self::Fx => "fx",
+            Self::Fy => "fy",
+            Self::Torque => "torque",
+            Self::Power => "power",
+            Self::FxPressure => "fx_pressure",
+            Self::FyPressure => "fy_pressure",
+            Self::FxViscous => "fx_viscous",
+            Self::FyViscous => "fy_viscous",
+            Self::TorquePressure => "torque_pressure",
+            Self::TorqueViscous => "torque_viscous",
+        }
+    }
+
+    fn unit(self) -> &'static str {
+        match self {
+            Self::X | Self::Y => "m",
+            Self::Angle => "rad",
+            Self::Vx | Self::Vy => "m/s",
+            Self::Omega => "rad/s",
+            Self::Torque | Self::TorquePressure | Self::TorqueViscous => "N",
+            Self::Power => "W/m",
+            _ => "N/m",
+        }
+    }
+
+    fn description(self) -> &'static str {
+        match self {
+            Self::X => "x of the centre of mass",
+            Self::Y => "y of the centre of mass",
+            Self::Angle => "angle (counter-clockwise)",
+            Self::Vx => "x velocity of the centre of mass",
+            Self::Vy => "y velocity of the centre of mass",
+            Self::Omega => "angular velocity",
+            Self::Fx => "x force of the fluid on the solid, per unit depth",
+            Self::Fy => "y force of the fluid on the solid, per unit depth",
+            Self::Torque => "torque of the fluid about the centre of mass, per unit depth",
+            Self::Power => "power the solid spends on the fluid, per unit depth",
+            Self::FxPressure => "pressure part of fx",
+            Self::FyPressure => "pressure part of fy",
+            Self::FxViscous => "viscous part of fx",
+            Self::FyViscous => "viscous part of fy",
+            Self::TorquePressure => "pressure part of the torque",
+            Self::TorqueViscous => "viscous part of the torque",
+        }
+    }
 }
 
 impl EngineOutput {
@@ -46,11 +167,13 @@ impl EngineOutput {
             Self::KineticEnergy => "J/m",
             Self::MaxSpeed => "m/s",
             Self::MaxDensityDeviation => "1",
+            Self::Body { quantity, .. } => quantity.unit(),
         }
     }
 
     fn description(self) -> &'static str {
         match self {
+            Self::Body { quantity, .. } => quantity.description(),
             Self::Time => "simulated time",
             Self::KineticEnergy => "kinetic energy of the fluid per unit depth, sum of m |u|^2 / 2",
             Self::MaxSpeed => "largest fluid particle speed",
@@ -66,6 +189,13 @@ pub enum Binding {
     Output(EngineOutput),
     /// Declared by the scene; drives this engine quantity.
     Declared(VariableTarget),
+    /// Declared by the scene: the rate of an input DOF (0 = x, 1 = y, 2 = θ) of a solid.
+    BodyInput {
+        /// Index of the solid.
+        solid: u16,
+        /// The DOF.
+        dof: u8,
+    },
 }
 
 /// One variable of a simulation.
@@ -120,6 +250,26 @@ impl VariableTable {
                 binding: Binding::Output(o),
             })
             .collect();
+        for (k, b) in scene.body.iter().enumerate() {
+            for q in BodyQuantity::ALL {
+                let o = EngineOutput::Body {
+                    solid: k as u16,
+                    quantity: q,
+                };
+                vars.push(Variable {
+                    name: format!("{}.{}", b.name, q.suffix()),
+                    value_reference: 0,
+                    causality: Causality::Output,
+                    unit: o.unit().to_string(),
+                    start: 0.0,
+                    min: Real::NEG_INFINITY,
+                    max: Real::INFINITY,
+                    description: format!("{}: {}", b.name, o.description()),
+                    tunable: false,
+                    binding: Binding::Output(o),
+                });
+            }
+        }
         for d in &scene.variable {
             let (min, max) = d.range();
             let causality = match d.causality {
@@ -139,7 +289,17 @@ impl VariableTable {
                 max,
                 description: d.description.clone(),
                 tunable: d.tunable,
-                binding: Binding::Declared(d.target),
+                binding: match (d.target.body_dof(), &d.body) {
+                    (Some(dof), Some(name)) => Binding::BodyInput {
+                        solid: scene
+                            .body
+                            .iter()
+                            .position(|b| &b.name == name)
+                            .unwrap_or(0) as u16,
+                        dof: dof as u8,
+                    },
+                    _ => Binding::Declared(d.target),
+                },
             });
         }
         let mut by_name = HashMap::new();

@@ -11,6 +11,7 @@
 //!    time, particle and quantity;
 //! 5. every `reorder_interval` successful steps, the particles are sorted cell by cell (locality).
 
+pub mod boundary;
 pub mod integrator;
 pub mod pipeline;
 pub mod timestep;
@@ -20,8 +21,13 @@ use std::time::Instant;
 use rayon::prelude::*;
 use serde::Serialize;
 
+pub use boundary::Boundary;
 pub use integrator::Integrator;
-pub use pipeline::{PassInfo, PassSchedule, Pipeline};
+pub use pipeline::{PassInfo, PassSchedule, Pipeline, RelaxationZone, SolidPasses};
+
+use crate::body::{BodyLoads, BodyState, SolidSetup};
+use crate::sph::ghosts::{ghost_loads, ghost_pressure, GhostInputs, GhostValues};
+use crate::sph::renormalisation::renormalise_first;
 
 use crate::math::{Real, Vector};
 use crate::sph::diagnostics::{self, FluidDiagnostics, GuardLimits, GuardQuantity};
@@ -32,7 +38,7 @@ use crate::sph::neighbors::{
 };
 use crate::sph::particles::{ParticleSet, PermuteScratch};
 use crate::sph::rates::{fluid_rates, RateInputs};
-use crate::sph::renormalisation::{renormalise, Renormalisation};
+use crate::sph::renormalisation::Renormalisation;
 use crate::sph::shifting::{shift_displacements, SurfaceInputs};
 use crate::sph::{eos, FluidParams};
 use timestep::{stable_time_step, StepLimit};
@@ -54,6 +60,10 @@ pub struct SolverConfig {
     pub skin_fraction: Real,
     /// Steps between cell reorderings of the particle arrays.
     pub reorder_interval: u64,
+    /// The solids, with their ghosts at t = 0 (spec §7–9); empty without solids.
+    pub solids: Vec<SolidSetup>,
+    /// Accelerations below this never count towards the added-mass watch (m/s²).
+    pub added_mass_floor: Real,
 }
 
 /// Errors of building a solver.
@@ -65,8 +75,8 @@ pub enum SolverError {
     /// No particles.
     #[error("the scene has no fluid particles")]
     NoParticles,
-    /// A saved state whose particle arrays have different lengths.
-    #[error("the saved state's particle arrays have different lengths")]
+    /// A saved state whose particle arrays have different lengths, or whose solids do not match.
+    #[error("the saved state's particle arrays have different lengths, or its solids do not match the scene's")]
     InconsistentState,
 }
 
@@ -103,6 +113,25 @@ pub enum StepError {
         /// The rejected step size.
         dt: Real,
     },
+    /// A free solid's acceleration alternated in sign and grew step after step: the explicit
+    /// fluid–solid coupling is unstable for this light a solid (spec §9), or its state went
+    /// non-finite.
+    #[error(
+        "step {step} at t = {time:.6e}: solid `{body}`: {dof} acceleration {value:.6e} alternated in sign and grew          for {flips} steps in a row (added-mass instability: the solid is too light for explicit coupling;          raise its density, or lower the step); the step was undone and the state is that of t = {time:.6e}",
+        flips = boundary::ADDED_MASS_FLIPS
+    )]
+    AddedMass {
+        /// The step that failed.
+        step: u64,
+        /// Time at the start of the failed step.
+        time: Real,
+        /// The solid's name.
+        body: String,
+        /// `x`, `y` or `angle`.
+        dof: &'static str,
+        /// The last acceleration.
+        value: Real,
+    },
 }
 
 /// Counters and timers since the solver was built.
@@ -126,6 +155,21 @@ pub struct SolverStats {
     pub shifts: u64,
     /// Free-surface particles at the last detection.
     pub surface_particles: u64,
+    /// Wall seconds in the solid passes (ghost kinematics, ghost pressure, body forces and
+    /// dynamics), inside `rhs_seconds`.
+    pub ghost_seconds: Real,
+    /// Wall seconds in the equation of state, inside `rhs_seconds`.
+    pub eos_seconds: Real,
+    /// Wall seconds in the renormalisation pass, inside `rhs_seconds`.
+    pub renormalisation_seconds: Real,
+    /// Wall seconds in free-surface detection, inside `rhs_seconds`.
+    pub free_surface_seconds: Real,
+    /// Wall seconds in the continuity and momentum pass, inside `rhs_seconds`.
+    pub rates_seconds: Real,
+    /// Wall seconds in particle shifting.
+    pub shift_seconds: Real,
+    /// Fluid–ghost pairs visited by the ghost passes.
+    pub ghost_pairs: u64,
 }
 
 /// Everything a run needs to continue exactly from where it was: the particles (their rates
@@ -142,6 +186,10 @@ pub struct SolverState {
     pub steps: u64,
     /// Steps since the last cell reordering.
     pub since_reorder: u64,
+    /// The solids' states, in scene order.
+    pub bodies: Vec<BodyState>,
+    /// The loads on the solids at the last evaluation (outputs), in scene order.
+    pub loads: Vec<BodyLoads>,
 }
 
 /// What one completed step did.
@@ -184,14 +232,23 @@ struct Workspace {
     start: Vec<StartState>,
     sum: Vec<RkSum>,
     permute: PermuteScratch,
+    /// Fluid then ghosts (only with solids): positions, velocities, densities, masses.
+    all_pos: Vec<Vector>,
+    all_vel: Vec<Vector>,
+    all_rho: Vec<Real>,
+    all_mass: Vec<Real>,
 }
 
 impl Workspace {
-    fn resize(&mut self, n: usize, free_surface: bool) {
-        self.pressure.resize(n, 0.0);
-        self.volume.resize(n, 0.0);
-        self.renorm.resize(n, free_surface);
-        let fs = if free_surface { n } else { 0 };
+    /// Sizes the buffers for `n` fluid particles followed by `ghosts` ghosts of mass `ghost_mass`
+    /// and density ρ0 (their entries of λ stay 1 and of the surface flags false: ghosts are
+    /// neighbours only).
+    fn resize(&mut self, n: usize, ghosts: usize, free_surface: bool, rho0: Real, ghost_mass: Real) {
+        let total = n + ghosts;
+        self.pressure.resize(total, 0.0);
+        self.volume.resize(total, 0.0);
+        self.renorm.resize(total, free_surface);
+        let fs = if free_surface { total } else { 0 };
         self.surface.resize(fs, false);
         self.class.resize(fs, SurfaceClass::Interior);
         self.surface_lambda.resize(fs, 1.0);
@@ -199,6 +256,11 @@ impl Workspace {
         self.shift.resize(n, Vector::zeros());
         self.start.resize(n, StartState::default());
         self.sum.resize(n, RkSum::default());
+        let all = if ghosts > 0 { total } else { 0 };
+        self.all_pos.resize(all, Vector::zeros());
+        self.all_vel.resize(all, Vector::zeros());
+        self.all_rho.resize(all, rho0);
+        self.all_mass.resize(all, ghost_mass);
     }
 }
 
@@ -226,6 +288,10 @@ pub struct Solver {
     step_overflow: Option<(usize, usize)>,
     /// Size of the last completed step.
     last_dt: Real,
+    /// The solids and their ghosts, if any.
+    boundary: Option<Boundary>,
+    /// m_j = ρ0 Δx² of a ghost.
+    ghost_mass: Real,
 }
 
 impl Solver {
@@ -237,10 +303,23 @@ impl Solver {
         }
         let fluid = config.fluid;
         let kernel = WendlandC2::new(fluid.h);
+        let boundary = Boundary::new(&config.solids);
+        // On open axes the cells must also cover the ghosts (walls lie outside the fluid's box).
+        let mut search = config.domain;
+        if let Some(b) = &boundary {
+            for g in &b.pos {
+                for k in 0..2 {
+                    if !search.periodic[k] {
+                        search.min[k] = search.min[k].min(g[k] - fluid.dx);
+                        search.max[k] = search.max[k].max(g[k] + fluid.dx);
+                    }
+                }
+            }
+        }
         let mut list = NeighbourList::new(
             kernel.support(),
             config.skin_fraction * kernel.support(),
-            &config.domain,
+            &search,
         )?;
         list.size_for_spacing(fluid.dx);
         let d = config.domain;
@@ -257,8 +336,16 @@ impl Solver {
             max: d.max,
             closed: [!d.periodic[0], !d.periodic[1]],
         };
+        let ghost_mass = fluid.rho0 * fluid.dx * fluid.dx;
+        let ghosts = boundary.as_ref().map_or(0, Boundary::len);
         let mut work = Workspace::default();
-        work.resize(particles.len(), config.pipeline.free_surface);
+        work.resize(
+            particles.len(),
+            ghosts,
+            config.pipeline.free_surface,
+            fluid.rho0,
+            ghost_mass,
+        );
         let mut s = Self {
             config,
             kernel,
@@ -273,7 +360,12 @@ impl Solver {
             since_reorder: 0,
             step_overflow: None,
             last_dt: 0.0,
+            boundary,
+            ghost_mass,
         };
+        if let Some(b) = &mut s.boundary {
+            b.set_kinematics(0.0);
+        }
         s.reorder();
         s.evaluate_rates();
         Ok(s)
@@ -342,6 +434,12 @@ impl Solver {
         out.time = self.time;
         out.steps = self.steps;
         out.since_reorder = self.since_reorder;
+        out.bodies.clear();
+        out.loads.clear();
+        if let Some(b) = &self.boundary {
+            out.bodies.extend(b.states());
+            out.loads.extend(b.solids.iter().map(|s| s.loads));
+        }
     }
 
     /// A copy of the state, for [`Self::restore`] (in-memory save points, rollbacks, checkpoints).
@@ -351,6 +449,48 @@ impl Solver {
             time: self.time,
             steps: self.steps,
             since_reorder: self.since_reorder,
+            bodies: self
+                .boundary
+                .as_ref()
+                .map(|b| b.states().collect())
+                .unwrap_or_default(),
+            loads: self
+                .boundary
+                .as_ref()
+                .map(|b| b.solids.iter().map(|s| s.loads).collect())
+                .unwrap_or_default(),
+        }
+    }
+
+    /// The solids and their ghosts (`None` in a scene without solids).
+    pub fn boundary(&self) -> Option<&Boundary> {
+        self.boundary.as_ref()
+    }
+
+    /// The loads on solid k at the last evaluation (spec §8).
+    pub fn body_loads(&self, k: usize) -> Option<BodyLoads> {
+        self.boundary
+            .as_ref()
+            .and_then(|b| b.solids.get(k))
+            .map(|s| s.loads)
+    }
+
+    /// Sets the rate of an input DOF (x, y or θ: `dof` 0, 1, 2) of solid k, held from the next step on.
+    /// Ignored for a DOF that is not an input.
+    pub fn set_body_input(&mut self, k: usize, dof: usize, rate: Real) {
+        if let Some(s) = self
+            .boundary
+            .as_mut()
+            .and_then(|b| b.solids.get_mut(k))
+        {
+            if dof < 3 && matches!(s.body.dofs[dof], crate::body::Dof::Input) {
+                s.input_rate[dof] = rate;
+                // The rate is the DOF's velocity from now on (the ghosts' u_j at the next stage).
+                let mut st = s.state;
+                let (q, _, _) = st.dof(dof);
+                st.set_dof(dof, (q, rate, 0.0));
+                s.state = st;
+            }
         }
     }
 
@@ -376,11 +516,28 @@ impl Solver {
         {
             return Err(SolverError::InconsistentState);
         }
+        let solids = self.boundary.as_ref().map_or(0, |b| b.solids.len());
+        if state.bodies.len() != solids || state.loads.len() != solids {
+            return Err(SolverError::InconsistentState);
+        }
         self.particles.clone_from(p);
         self.time = state.time;
         self.steps = state.steps;
         self.since_reorder = state.since_reorder;
-        self.work.resize(n, self.config.pipeline.free_surface);
+        let ghosts = self.boundary.as_ref().map_or(0, Boundary::len);
+        self.work.resize(
+            n,
+            ghosts,
+            self.config.pipeline.free_surface,
+            self.config.fluid.rho0,
+            self.ghost_mass,
+        );
+        if let Some(b) = &mut self.boundary {
+            b.set_states(&state.bodies);
+            for (s, l) in b.solids.iter_mut().zip(&state.loads) {
+                s.loads = *l;
+            }
+        }
         self.step_overflow = None;
         self.list.invalidate();
         Ok(())
@@ -431,8 +588,8 @@ impl Solver {
     /// Returns the pairs visited. Used at start-up and by benchmarks.
     pub fn evaluate_rates(&mut self) -> u64 {
         match self.metric {
-            MetricKind::Open(m) => self.rhs(&m, true),
-            MetricKind::Periodic(m) => self.rhs(&m, true),
+            MetricKind::Open(m) => self.rhs(&m, true, true),
+            MetricKind::Periodic(m) => self.rhs(&m, true, true),
         }
     }
 
@@ -499,25 +656,53 @@ impl Solver {
     }
 
     /// Sorts the particle arrays cell by cell (cache locality of the neighbour loops). Runs between
-    /// steps only, so a failed step never changes the particle order.
+    /// steps only, so a failed step never changes the particle order. Ghosts keep their order.
     fn reorder(&mut self) {
         let order = self.list.cell_order(&self.particles.pos);
         self.particles.permute(order, &mut self.work.permute);
         if !self.work.surface.is_empty() {
             let w = &mut self.work;
+            let n = order.len();
             w.flags_scratch.clear();
             w.flags_scratch
                 .extend(order.iter().map(|&k| w.surface[k as usize]));
-            w.surface.copy_from_slice(&w.flags_scratch);
+            w.surface[..n].copy_from_slice(&w.flags_scratch);
         }
         self.list.invalidate();
         self.since_reorder = 0;
     }
 
+    /// With solids: places the ghosts (if any solid moves) and copies the fluid's positions,
+    /// velocities, densities and masses in front of the ghosts' in the combined arrays.
+    fn sync_combined(&mut self) {
+        let Some(b) = &mut self.boundary else {
+            return;
+        };
+        let t = Instant::now();
+        if b.moving {
+            b.place();
+        }
+        let p = &self.particles;
+        let w = &mut self.work;
+        let nf = p.len();
+        w.all_pos[..nf].copy_from_slice(&p.pos);
+        w.all_pos[nf..].copy_from_slice(&b.pos);
+        w.all_vel[..nf].copy_from_slice(&p.vel);
+        w.all_vel[nf..].copy_from_slice(&b.vel);
+        w.all_rho[..nf].copy_from_slice(&p.rho);
+        w.all_mass[..nf].copy_from_slice(&p.mass);
+        self.stats.ghost_seconds += t.elapsed().as_secs_f64();
+    }
+
     fn ensure_list<M: Metric>(&mut self, metric: &M) {
-        if !self.list.is_valid_for(&self.particles.pos, metric) {
+        let pos = if self.boundary.is_some() {
+            &self.work.all_pos
+        } else {
+            &self.particles.pos
+        };
+        if !self.list.is_valid_for(pos, metric) {
             let t = Instant::now();
-            self.list.build(&self.particles.pos, metric);
+            self.list.build(pos, metric);
             self.stats.neighbour_seconds += t.elapsed().as_secs_f64();
             self.stats.neighbour_builds += 1;
             if self.step_overflow.is_none() {
@@ -526,8 +711,10 @@ impl Solver {
         }
     }
 
-    /// One right-hand-side evaluation at the current (stage) state.
-    fn rhs<M: Metric>(&mut self, metric: &M, first_of_step: bool) -> u64 {
+    /// One right-hand-side evaluation at the current (stage) state. `last_of_step` asks for the
+    /// solids' loads even where no free DOF needs them (outputs).
+    fn rhs<M: Metric>(&mut self, metric: &M, first_of_step: bool, last_of_step: bool) -> u64 {
+        self.sync_combined();
         self.ensure_list(metric);
         let t = Instant::now();
         let Self {
@@ -537,22 +724,90 @@ impl Solver {
             list,
             work,
             stats,
+            boundary,
             ..
         } = self;
         let pipe = &config.pipeline;
         let fluid = &config.fluid;
-        eos::pressures_and_volumes(fluid, &p.rho, &p.mass, &mut work.pressure, &mut work.volume);
+        let nf = p.len();
+        let body_force = pipe.terms.body_force.unwrap_or_else(Vector::zeros);
+        let ghost_floor = if pipe.free_surface {
+            2.0 * fluid.background_pressure
+        } else {
+            Real::NEG_INFINITY
+        };
+        let mut clock = Instant::now();
+        let mut lap = |slot: &mut Real| {
+            let now = Instant::now();
+            *slot += (now - clock).as_secs_f64();
+            clock = now;
+        };
+        eos::pressures_and_volumes(
+            fluid,
+            &p.rho,
+            &p.mass,
+            &mut work.pressure[..nf],
+            &mut work.volume[..nf],
+        );
+        lap(&mut stats.eos_seconds);
         let mut pairs = 0;
-        if pipe.renormalisation {
-            pairs += renormalise(
+        if let Some(b) = boundary.as_mut() {
+            let (pf, pg) = work.pressure.split_at_mut(nf);
+            let (_, vg) = work.volume.split_at_mut(nf);
+            let (_, mg) = work.all_mass.split_at_mut(nf);
+            let (_, rg) = work.all_rho.split_at_mut(nf);
+            let (_, ghost_pairs) = ghost_pressure(
+                fluid,
                 kernel,
                 metric,
                 list,
-                &p.pos,
-                &p.rho,
+                body_force,
+                fluid.dx * fluid.dx,
+                if pipe.free_surface {
+                    fluid.background_pressure
+                } else {
+                    Real::NEG_INFINITY
+                },
+                GhostInputs {
+                    pos: &work.all_pos,
+                    vel: &work.all_vel,
+                    rho: &p.rho,
+                    pressure: pf,
+                    acc: &b.acc,
+                    no_slip: &b.no_slip,
+                    n_fluid: nf,
+                },
+                GhostValues {
+                    pressure: pg,
+                    rho: rg,
+                    volume: vg,
+                    mass: mg,
+                    visc_vel: &mut b.visc_vel,
+                    active: &mut b.active,
+                },
+            );
+            stats.ghost_pairs += ghost_pairs;
+            lap(&mut stats.ghost_seconds);
+        }
+        let (pos, vel, rho, mass): (&[Vector], &[Vector], &[Real], &[Real]) = if boundary.is_some()
+        {
+            (&work.all_pos, &work.all_vel, &work.all_rho, &work.all_mass)
+        } else {
+            (&p.pos, &p.vel, &p.rho, &p.mass)
+        };
+        let _ = mass;
+        if pipe.renormalisation {
+            pairs += renormalise_first(
+                nf,
+                kernel,
+                metric,
+                list,
+                pos,
+                rho,
                 &work.volume,
                 &mut work.renorm,
             );
+            lap(&mut stats.renormalisation_seconds);
         }
         if pipe.free_surface && first_of_step {
             let n = free_surface::detect(
@@ -560,7 +815,7 @@ impl Solver {
                 metric,
                 list,
                 free_surface::SurfaceInputs {
-                    pos: &p.pos,
+                    pos,
                     volume: &work.volume,
                     lambda: &work.renorm.lambda,
                     nu: &work.renorm.normal,
@@ -570,19 +825,28 @@ impl Solver {
                     surface: &mut work.surface,
                     class: &mut work.class,
                     normal: &mut work.surface_normal,
+                    n_fluid: nf,
                 },
             );
             stats.surface_particles = n as u64;
             work.surface_lambda.copy_from_slice(&work.renorm.lambda);
+            lap(&mut stats.free_surface_seconds);
         }
+        let (ghost_visc_vel, ghost_no_slip): (&[Vector], &[bool]) = match boundary.as_ref() {
+            Some(b) => (&b.visc_vel, &b.no_slip),
+            None => (&[], &[]),
+        };
         let input = RateInputs {
-            pos: &p.pos,
-            vel: &p.vel,
-            rho: &p.rho,
+            pos,
+            vel,
+            rho,
             volume: &work.volume,
             pressure: &work.pressure,
             grad_rho: &work.renorm.grad_rho,
             surface_class: &work.class,
+            ghost_visc_vel,
+            ghost_no_slip,
+            ghost_pair_floor: ghost_floor,
         };
         pairs += fluid_rates(
             fluid,
@@ -594,6 +858,36 @@ impl Solver {
             &mut p.acc,
             &mut p.drho,
         );
+        lap(&mut stats.rates_seconds);
+        if let Some(b) = boundary.as_mut() {
+            if b.free || last_of_step {
+                let ghost_pairs = ghost_loads(
+                    fluid,
+                    kernel,
+                    metric,
+                    list,
+                    pipe.terms.viscosity,
+                    ghost_floor,
+                    GhostInputs {
+                        pos: &work.all_pos,
+                        vel: &work.all_vel,
+                        rho: &p.rho,
+                        pressure: &work.pressure,
+                        acc: &b.acc,
+                        no_slip: &b.no_slip,
+                        n_fluid: nf,
+                    },
+                    &work.volume,
+                    &work.pressure,
+                    &b.visc_vel,
+                    &mut b.loads,
+                );
+                b.sum_loads();
+                b.accelerate(body_force);
+                stats.ghost_pairs += ghost_pairs;
+            }
+            lap(&mut stats.ghost_seconds);
+        }
         stats.rhs_evaluations += 1;
         stats.rhs_pairs += pairs;
         stats.rhs_seconds += t.elapsed().as_secs_f64();
@@ -616,6 +910,9 @@ impl Solver {
                     drho: p.drho[i],
                 }
             });
+        if let Some(b) = &mut self.boundary {
+            b.save_start();
+        }
     }
 
     fn restore_start(&mut self) {
@@ -636,6 +933,9 @@ impl Solver {
                 *a = s.acc;
                 *d = s.drho;
             });
+        if let Some(b) = &mut self.boundary {
+            b.restore_start();
+        }
         self.list.invalidate();
     }
 
@@ -648,6 +948,9 @@ impl Solver {
         }
         if self.config.pipeline.shifting.is_some() {
             self.shift(metric, dt);
+        }
+        if let Some(z) = self.config.pipeline.relaxation {
+            relax(&mut self.particles, &z, dt);
         }
         let p = &self.particles;
         let overflow =
@@ -674,6 +977,26 @@ impl Solver {
                 limit: v.limit,
             });
         }
+        let floor = self.config.added_mass_floor;
+        if let Some((k, dof, value)) = self
+            .boundary
+            .as_mut()
+            .and_then(|b| b.added_mass_check(floor))
+        {
+            let body = self
+                .boundary
+                .as_ref()
+                .map(|b| b.solids[k].body.name.clone())
+                .unwrap_or_default();
+            self.restore_start();
+            return Err(StepError::AddedMass {
+                step: self.steps + 1,
+                time: self.time,
+                body,
+                dof: ["x", "y", "angle"][dof.min(2)],
+                value,
+            });
+        }
         self.time += dt;
         self.last_dt = dt;
         self.steps += 1;
@@ -686,8 +1009,9 @@ impl Solver {
 
     fn rk4<M: Metric>(&mut self, metric: &M, dt: Real) {
         use integrator::{RK4_NODES, RK4_WEIGHTS};
+        let t0 = self.time;
         for stage in 0..4 {
-            self.rhs(metric, stage == 0);
+            self.rhs(metric, stage == 0, stage == 3);
             let w = RK4_WEIGHTS[stage];
             let Self {
                 particles: p, work, ..
@@ -732,12 +1056,17 @@ impl Solver {
                         *r = s0.rho + s.rho * dt;
                     }
                 });
+            if let Some(b) = &mut self.boundary {
+                let c = if stage < 3 { RK4_NODES[stage] } else { 1.0 };
+                b.rk_stage(stage == 0, stage == 3, w, c, dt, t0, t0 + c * dt);
+            }
         }
     }
 
     fn leapfrog<M: Metric>(&mut self, metric: &M, dt: Real) {
         let half = 0.5 * dt;
         let m = *metric;
+        let t0 = self.time;
         {
             let Self {
                 particles: p, work, ..
@@ -755,7 +1084,13 @@ impl Solver {
                     *r = s.rho + s.drho * half;
                 });
         }
-        self.rhs(metric, true);
+        if let Some(b) = &mut self.boundary {
+            b.leapfrog(false, dt, t0, t0 + half);
+        }
+        self.rhs(metric, true, true);
+        if let Some(b) = &mut self.boundary {
+            b.leapfrog(true, dt, t0, t0 + dt);
+        }
         let Self {
             particles: p, work, ..
         } = self;
@@ -778,7 +1113,9 @@ impl Solver {
     }
 
     fn shift<M: Metric>(&mut self, metric: &M, dt: Real) {
+        self.sync_combined();
         self.ensure_list(metric);
+        let t = Instant::now();
         let Self {
             config,
             kernel,
@@ -786,6 +1123,7 @@ impl Solver {
             list,
             work,
             stats,
+            boundary,
             ..
         } = self;
         let Some(mut params) = config.pipeline.shifting else {
@@ -799,6 +1137,11 @@ impl Solver {
             normal: &work.surface_normal,
             class: &work.class,
         });
+        let (pos, rho, mass): (&[Vector], &[Real], &[Real]) = if boundary.is_some() {
+            (&work.all_pos, &work.all_rho, &work.all_mass)
+        } else {
+            (&p.pos, &p.rho, &p.mass)
+        };
         let (pairs, hits) = shift_displacements(
             kernel,
             &params,
@@ -806,9 +1149,9 @@ impl Solver {
             config.fluid.dx,
             metric,
             list,
-            &p.pos,
-            &p.rho,
-            &p.mass,
+            pos,
+            rho,
+            mass,
             surface,
             &mut work.shift,
         );
@@ -821,5 +1164,24 @@ impl Solver {
             .zip(work.shift.par_iter())
             .with_min_len(4096)
             .for_each(|(x, d)| *x = m.wrap(*x + d));
+        stats.shift_seconds += t.elapsed().as_secs_f64();
     }
+}
+
+/// The `relaxation_zone` pass: u ← u + (U∞ − u)(1 − e^{−Δt/τ}) w(x) for x0 ≤ x ≤ x1, with
+/// w = sin²(π (x − x0)/(x1 − x0)), so the stream is forced smoothly (no jump at the band's edges).
+fn relax(p: &mut ParticleSet, z: &RelaxationZone, dt: Real) {
+    let rate = 1.0 - (-dt / z.time).exp();
+    let width = z.x1 - z.x0;
+    p.vel
+        .par_iter_mut()
+        .zip(p.pos.par_iter())
+        .with_min_len(4096)
+        .for_each(|(u, x)| {
+            let s = (x.x - z.x0) / width;
+            if (0.0..=1.0).contains(&s) {
+                let w = (crate::math::PI * s).sin().powi(2);
+                *u += (z.velocity - *u) * (rate * w);
+            }
+        });
 }

@@ -44,6 +44,40 @@ pub struct Pipeline {
     pub shifting: Option<ShiftingParams>,
     /// The time integrator.
     pub integrator: Integrator,
+    /// The solid passes, if the scene has solids.
+    pub solids: Option<SolidPasses>,
+    /// A relaxation zone that returns the flow to a uniform stream, if any.
+    pub relaxation: Option<RelaxationZone>,
+}
+
+/// What the solids of a scene need (spec §7–9).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolidPasses {
+    /// Solids.
+    pub solids: usize,
+    /// Ghost particles.
+    pub ghosts: usize,
+    /// Some solid moves (ghost kinematics at every stage).
+    pub moving: bool,
+    /// Some solid has a free DOF (loads and rigid-body dynamics at every stage).
+    pub free: bool,
+    /// Some solid is no-slip (the ghost pass interpolates the fluid velocity).
+    pub no_slip: bool,
+}
+
+/// A band x0 ≤ x ≤ x1 in which, after every step, the fluid velocity is relaxed towards a uniform
+/// stream U∞: u ← u + (U∞ − u)(1 − e^{−Δt/τ}) w(x), with a smooth weight w rising from 0 at the
+/// band's edges to 1 in its middle (spec §12 free stream; DESIGN "Free stream").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RelaxationZone {
+    /// Start of the band.
+    pub x0: crate::math::Real,
+    /// End of the band.
+    pub x1: crate::math::Real,
+    /// U∞.
+    pub velocity: crate::math::Vector,
+    /// Relaxation time τ.
+    pub time: crate::math::Real,
 }
 
 impl Pipeline {
@@ -81,6 +115,30 @@ impl Pipeline {
             EveryStage,
             "p = c0^2 (rho - rho0) + p_b (spec 2)".into(),
         );
+        if let Some(g) = &self.solids {
+            if g.moving {
+                add(
+                    "ghost_kinematics",
+                    EveryStage,
+                    format!(
+                        "{} ghosts placed from their solid's pose with u_j and a_j (spec 7)",
+                        g.ghosts
+                    ),
+                );
+            }
+            let slip = if g.no_slip {
+                "; no-slip velocity 2 u_solid - Shepard(u)"
+            } else {
+                ""
+            };
+            add(
+                "ghost_pressure",
+                EveryStage,
+                format!(
+                    "Shepard p_j = sum [p_i + rho_i (a_j - f) . r_ij] W / sum W, rho_j = rho0 + p_j/c0^2{slip} (spec 7)"
+                ),
+            );
+        }
         if self.renormalisation {
             add(
                 "renormalisation",
@@ -139,6 +197,29 @@ impl Pipeline {
                 ),
             );
         }
+        if let Some(g) = &self.solids {
+            let (schedule, when) = if g.free {
+                (EveryStage, "every stage")
+            } else {
+                (EndOfStep, "at the last stage, for outputs")
+            };
+            add(
+                "body_forces",
+                schedule,
+                format!(
+                    "force, torque and power on {} solid(s), minus the ghosts' pair forces on the fluid, {when} (spec 8)",
+                    g.solids
+                ),
+            );
+            if g.free {
+                add(
+                    "rigid_body_dynamics",
+                    EveryStage,
+                    "M dV/dt = M f + F, I dw/dt = T in the fluid's stages; added-mass watch (spec 9)"
+                        .into(),
+                );
+            }
+        }
         add(
             "time_integration",
             EveryStage,
@@ -161,6 +242,16 @@ impl Pipeline {
                 format!(
                     "C = {}, R = {}, n = {}, U_max = {}, |dr| <= {} dx, {fs} (spec 5)",
                     s.coefficient, s.r, s.n, u_max, s.limit
+                ),
+            );
+        }
+        if let Some(z) = &self.relaxation {
+            add(
+                "relaxation_zone",
+                EndOfStep,
+                format!(
+                    "u relaxed to ({}, {}) in {} <= x <= {}, tau = {}",
+                    z.velocity.x, z.velocity.y, z.x0, z.x1, z.time
                 ),
             );
         }

@@ -92,6 +92,9 @@ pub struct SurfaceOutputs<'a> {
     /// Unit normal n_i = ⟨∇λ⟩_i/|⟨∇λ⟩_i| in the free-surface region (ν_i where ⟨∇λ⟩_i vanishes),
     /// zero elsewhere.
     pub normal: &'a mut [Vector],
+    /// How many leading particles to classify (the fluid; ghosts after them keep their entries:
+    /// not surface, interior).
+    pub n_fluid: usize,
 }
 
 /// The `free_surface_detection` pass: classifies every particle from λ_i and ν_i (from the
@@ -113,7 +116,10 @@ pub fn detect<M: Metric>(
         nu,
         l,
     } = input;
-    out.surface
+    // Entries from `n` on are ghosts: neighbours only, never free surface (spec §6).
+    let n_fluid = out.n_fluid;
+    let n = out.surface.len().min(lambda.len()).min(n_fluid);
+    out.surface[..n]
         .par_iter_mut()
         .enumerate()
         .with_min_len(512)
@@ -130,8 +136,7 @@ pub fn detect<M: Metric>(
         });
     let support2 = kernel.support() * kernel.support();
     let surface_ro: &[bool] = out.surface;
-    let count = out
-        .class
+    let count = out.class[..n]
         .par_iter_mut()
         .enumerate()
         .with_min_len(512)
@@ -152,7 +157,7 @@ pub fn detect<M: Metric>(
         })
         .sum();
     let class_ro: &[SurfaceClass] = out.class;
-    out.normal
+    out.normal[..n]
         .par_iter_mut()
         .enumerate()
         .with_min_len(512)
@@ -162,7 +167,13 @@ pub fn detect<M: Metric>(
                 return;
             }
             let mut g = Vector::zeros();
+            // Ghosts (j ≥ n_fluid) do not enter ⟨∇λ⟩: next to a wall that rises above the water
+            // their λ = 1 would tilt the surface normal towards the wall, and the tangential shift
+            // would then walk surface particles up into it.
             for (j, r_ji, r2) in list.within(i, pos, metric, support2) {
+                if j >= n_fluid {
+                    break;
+                }
                 // ∇_i W_ij V_j = (−W'/r) r_ji V_j.
                 g += r_ji
                     * (kernel.neg_derivative_over_r(r2.sqrt())

@@ -1,135 +1,306 @@
-//! Ghost-particle boundary values (spec §7), as functions over given fluid–ghost neighbour pairs.
+//! Ghost-particle boundary passes (spec §7, §8): the ghost values interpolated from the fluid, and the
+//! loads the fluid exerts on each ghost.
 //!
-//! Groundwork for issue 4: the solver does not create ghosts yet. How the pairs are found (one list
-//! over fluid and ghosts, or a second list) is left to that issue; these functions take the pairs
-//! through a callback.
+//! Ghosts share the neighbour list of the fluid: the solver lists fluid and ghosts in one position
+//! array, fluid first (indices < `n_fluid`), so a ghost's fluid neighbours are the leading part of
+//! its (index-sorted) list, and a fluid particle's ghost neighbours the trailing part.
 
 use rayon::prelude::*;
 
 use super::kernel::WendlandC2;
+use super::momentum::{viscous_pi, VISCOUS_EPS, VISCOUS_K};
+use super::neighbors::{Metric, NeighbourList};
+use super::{eos, FluidParams};
 use crate::math::{Real, Vector};
 
-/// The fluid state the ghost values are interpolated from.
+/// What the ghost passes read: the combined arrays (fluid first, then ghosts) and, per ghost, its
+/// acceleration and wall condition.
 #[derive(Debug, Clone, Copy)]
-pub struct FluidSample<'a> {
-    /// Fluid positions r_i.
+pub struct GhostInputs<'a> {
+    /// Positions, fluid then ghosts.
     pub pos: &'a [Vector],
-    /// Fluid pressures p_i.
-    pub pressure: &'a [Real],
-    /// Fluid densities ρ_i.
+    /// Velocities, fluid then ghosts (a ghost's: the solid's velocity at r_j).
+    pub vel: &'a [Vector],
+    /// Fluid densities ρ_i (the first `n_fluid` entries are read).
     pub rho: &'a [Real],
-}
-
-/// The ghosts: positions r_j and accelerations a_j (from the solid's motion).
-#[derive(Debug, Clone, Copy)]
-pub struct GhostSample<'a> {
-    /// Ghost positions r_j.
-    pub pos: &'a [Vector],
-    /// Ghost accelerations a_j.
+    /// Fluid pressures p_i (the first `n_fluid` entries are read).
+    pub pressure: &'a [Real],
+    /// Ghost accelerations a_j, one per ghost.
     pub acc: &'a [Vector],
+    /// Whether each ghost's solid is no-slip.
+    pub no_slip: &'a [bool],
+    /// Number of fluid particles.
+    pub n_fluid: usize,
 }
 
-/// Ghost pressure by the Shepard sum with the body-force and ghost-acceleration term (spec §7):
+/// Per-ghost values the fluid passes read.
+#[derive(Debug)]
+pub struct GhostValues<'a> {
+    /// p_j.
+    pub pressure: &'a mut [Real],
+    /// ρ_j = ρ0 + (p_j − p_b)/c0².
+    pub rho: &'a mut [Real],
+    /// V_j = Δx², the lattice volume of a ghost.
+    pub volume: &'a mut [Real],
+    /// m_j = ρ_j V_j (the shifting pass weights by mass).
+    pub mass: &'a mut [Real],
+    /// No-slip velocity u_j^visc = 2 u_j − ũ_j (only for no-slip solids; u_j otherwise).
+    pub visc_vel: &'a mut [Vector],
+    /// Whether the ghost has a fluid neighbour.
+    pub active: &'a mut [bool],
+}
+
+/// The `ghost_pressure` pass (spec §7), for every ghost j over its fluid neighbours i:
 ///
 ///   p_j = Σ_i [p_i + ρ_i (a_j − f)·r_ij] W_ij / Σ_i W_ij,   r_ij = r_i − r_j,
+///   ρ_j = ρ0 + (p_j − p_b)/c0²,   V_j = Δx²,   m_j = ρ_j V_j,
+///   ũ_j = Σ_i u_i W_ij / Σ_i W_ij,   u_j^visc = 2 u_j − ũ_j  (no-slip solids, Adami et al. 2012).
 ///
-/// over the fluid neighbours i of ghost j, which `neighbours(j, visit)` reports as `visit(i)`. A ghost
-/// with no fluid neighbour is inactive: `pressure[j]` = 0 and `active[j]` = false. Returns the number
-/// of active ghosts.
-pub fn ghost_pressure(
+/// A ghost without fluid neighbours is inactive: p_j = p_b, ρ_j = ρ0. `ghost_volume` is Δx²: a ghost
+/// keeps its lattice volume whatever its density, as the fluid particles of a hydrostatic start do
+/// (m_i = ρ_i Δx²). With V_j = m_j/ρ_j at a fixed mass ρ0 Δx² instead, the ghosts under a column of
+/// water would be about ρ g H/(ρ0 c0²) smaller than the fluid above them, and the support's
+/// imbalance 2 p_i Σ_j ∇W V_j pushed the bottom row down at 15 % of g (measured at H/Δx = 20).
+/// p_j is kept at or above `pressure_floor` (−∞ for none): with a free surface the solver passes p_b,
+/// because ghosts of a wall above the water line would otherwise extrapolate the hydrostatic law to
+/// suction and pull the fluid up the wall (a choice, not the spec's; DESIGN "Walls").
+/// Returns (active ghosts, fluid–ghost pairs visited).
+#[allow(clippy::too_many_arguments)]
+pub fn ghost_pressure<M: Metric>(
+    fluid: &FluidParams,
     kernel: &WendlandC2,
-    ghosts: GhostSample<'_>,
+    metric: &M,
+    list: &NeighbourList,
     body_force: Vector,
-    fluid: FluidSample<'_>,
-    neighbours: impl Fn(usize, &mut dyn FnMut(usize)) + Sync,
-    pressure: &mut [Real],
-    active: &mut [bool],
-) -> usize {
+    ghost_volume: Real,
+    pressure_floor: Real,
+    input: GhostInputs<'_>,
+    out: GhostValues<'_>,
+) -> (usize, u64) {
     let support2 = kernel.support() * kernel.support();
-    pressure
+    let nf = input.n_fluid;
+    out.pressure
         .par_iter_mut()
-        .zip(active.par_iter_mut())
+        .zip(out.rho.par_iter_mut())
+        .zip(out.volume.par_iter_mut().zip(out.mass.par_iter_mut()))
+        .zip(out.visc_vel.par_iter_mut())
+        .zip(out.active.par_iter_mut())
         .enumerate()
-        .map(|(j, (p_j, on))| {
-            let rel = ghosts.acc[j] - body_force;
-            let (mut num, mut den) = (0.0, 0.0);
-            neighbours(j, &mut |i| {
-                let r_ij = fluid.pos[i] - ghosts.pos[j];
+        .with_min_len(256)
+        .map(|(g, ((((p_out, rho_out), (v_out, m_out)), visc_out), on))| {
+            let j = nf + g;
+            let rj = input.pos[j];
+            let rel = input.acc[g] - body_force;
+            let no_slip = input.no_slip[g];
+            let (mut num, mut den, mut u_sum) = (0.0, 0.0, Vector::zeros());
+            let mut pairs = 0u64;
+            for &i in list.of(j) {
+                let i = i as usize;
+                if i >= nf {
+                    break;
+                }
+                let r_ij = metric.delta(input.pos[i], rj);
                 let r2 = r_ij.norm_squared();
                 if r2 < support2 {
+                    pairs += 1;
                     let w = kernel.value(r2.sqrt());
-                    num += (fluid.pressure[i] + fluid.rho[i] * rel.dot(&r_ij)) * w;
+                    num += (input.pressure[i] + input.rho[i] * rel.dot(&r_ij)) * w;
                     den += w;
+                    if no_slip {
+                        u_sum += input.vel[i] * w;
+                    }
                 }
-            });
+            }
             *on = den > 0.0;
-            *p_j = if *on { num / den } else { 0.0 };
-            usize::from(*on)
+            let p = if *on {
+                (num / den).max(pressure_floor)
+            } else {
+                fluid.background_pressure
+            };
+            let rho = eos::density(fluid, p);
+            *p_out = p;
+            *rho_out = rho;
+            *v_out = ghost_volume;
+            *m_out = rho * ghost_volume;
+            let u_j = input.vel[j];
+            *visc_out = if no_slip && *on {
+                u_j * 2.0 - u_sum / den
+            } else {
+                u_j
+            };
+            (usize::from(*on), pairs)
         })
-        .sum()
+        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
 }
 
-/// Ghost density from the inverse equation of state (spec §7): ρ_j = ρ0 + (p_j − p_b)/c0².
-pub fn ghost_density(rho0: Real, c0: Real, background_pressure: Real, p: Real) -> Real {
-    rho0 + (p - background_pressure) / (c0 * c0)
+/// The load on a solid from one ghost's pairs: minus what the ghost exerts on its fluid neighbours.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct GhostLoad {
+    /// Pressure part of the force on the solid.
+    pub pressure: Vector,
+    /// Viscous part of the force on the solid.
+    pub viscous: Vector,
+}
+
+/// The `body_forces` pass (spec §8): for every ghost j the force its fluid neighbours i put on the
+/// solid, the exact negative of the fluid–ghost pair terms of the momentum equation:
+///
+///   F_j = −Σ_i V_i V_j [−(p_i + p_j) ∇_i W_ij + K μ π_ij^visc ∇_i W_ij],
+///
+/// with π^visc from u_j^visc on no-slip solids and no viscous part on free-slip ones, and
+/// p_i + p_j bounded below by `pair_floor` exactly as the fluid loop bounds it. `volume` and
+/// `pressure` are the combined arrays; `visc_vel` has one entry per ghost. Returns the pairs visited.
+#[allow(clippy::too_many_arguments)]
+pub fn ghost_loads<M: Metric>(
+    fluid: &FluidParams,
+    kernel: &WendlandC2,
+    metric: &M,
+    list: &NeighbourList,
+    viscosity: bool,
+    pair_floor: Real,
+    input: GhostInputs<'_>,
+    volume: &[Real],
+    all_pressure: &[Real],
+    visc_vel: &[Vector],
+    out: &mut [GhostLoad],
+) -> u64 {
+    let support2 = kernel.support() * kernel.support();
+    let eps_h2 = VISCOUS_EPS * kernel.h * kernel.h;
+    let visc_coeff = VISCOUS_K * fluid.rho0 * fluid.nu;
+    let nf = input.n_fluid;
+    out.par_iter_mut()
+        .enumerate()
+        .with_min_len(256)
+        .map(|(g, load)| {
+            let j = nf + g;
+            let rj = input.pos[j];
+            let (p_j, v_j) = (all_pressure[j], volume[j]);
+            let viscous = viscosity && input.no_slip[g];
+            let mut press = Vector::zeros();
+            let mut visc = Vector::zeros();
+            let mut pairs = 0u64;
+            for &i in list.of(j) {
+                let i = i as usize;
+                if i >= nf {
+                    break;
+                }
+                // The same r_ji = r_j − r_i as the fluid loop computes for this pair.
+                let r_ji = metric.delta(rj, input.pos[i]);
+                let r2 = r_ji.norm_squared();
+                if r2 < support2 {
+                    pairs += 1;
+                    let grad_w = r_ji * kernel.neg_derivative_over_r(r2.sqrt());
+                    let vv = volume[i] * v_j;
+                    press += grad_w * ((all_pressure[i] + p_j).max(pair_floor) * vv);
+                    if viscous {
+                        let u_ji = visc_vel[g] - input.vel[i];
+                        visc += grad_w * (viscous_pi(u_ji, r_ji, r2, eps_h2) * vv);
+                    }
+                }
+            }
+            // Force on the fluid: −press + K μ visc; on the solid: its negative.
+            *load = GhostLoad {
+                pressure: press,
+                viscous: -visc * visc_coeff,
+            };
+            pairs
+        })
+        .sum()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sph::neighbors::{OpenMetric, SearchBox};
 
-    /// Fluid on a lattice above y = 0, ghosts below, every pair found by brute force.
-    fn layout(
-        dx: Real,
-        rows_fluid: usize,
-        rows_ghost: usize,
-        cols: usize,
-    ) -> (Vec<Vector>, Vec<Vector>) {
-        let mut fluid = Vec::new();
-        let mut ghosts = Vec::new();
-        for i in 0..cols {
-            let x = (i as Real + 0.5) * dx;
-            for k in 0..rows_fluid {
-                fluid.push(Vector::new(x, (k as Real + 0.5) * dx));
-            }
-            for k in 0..rows_ghost {
-                ghosts.push(Vector::new(x, -(k as Real + 0.5) * dx));
+    /// Fluid on a lattice above y = 0 and ghosts below: the combined position array and its list.
+    fn layout(dx: Real, rows_fluid: usize, rows_ghost: usize, cols: usize) -> (Vec<Vector>, usize) {
+        let mut pos = Vec::new();
+        for k in 0..rows_fluid {
+            for i in 0..cols {
+                pos.push(Vector::new((i as Real + 0.5) * dx, (k as Real + 0.5) * dx));
             }
         }
-        (fluid, ghosts)
+        let nf = pos.len();
+        for k in 0..rows_ghost {
+            for i in 0..cols {
+                pos.push(Vector::new((i as Real + 0.5) * dx, -(k as Real + 0.5) * dx));
+            }
+        }
+        (pos, nf)
     }
 
-    /// Ghost pressures with every fluid particle offered as a neighbour (brute force); returns the
-    /// pressures, the active flags and the active count.
-    fn shepard(
+    struct Out {
+        p: Vec<Real>,
+        on: Vec<bool>,
+        visc: Vec<Vector>,
+        active: usize,
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn run(
         dx: Real,
-        ghost_pos: &[Vector],
+        pos: &[Vector],
+        nf: usize,
+        vel: &[Vector],
+        pressure: &[Real],
         ghost_acc: Vector,
         body_force: Vector,
-        fluid_pos: &[Vector],
-        pressure: &[Real],
-        rho: Real,
-    ) -> (Vec<Real>, Vec<bool>, usize) {
-        let rhos = vec![rho; fluid_pos.len()];
-        let mut p = vec![Real::NAN; ghost_pos.len()];
-        let mut on = vec![false; ghost_pos.len()];
-        let n = ghost_pressure(
-            &WendlandC2::new(2.0 * dx),
-            GhostSample {
-                pos: ghost_pos,
-                acc: &vec![ghost_acc; ghost_pos.len()],
-            },
-            body_force,
-            FluidSample {
-                pos: fluid_pos,
-                pressure,
-                rho: &rhos,
-            },
-            |_, visit| (0..fluid_pos.len()).for_each(visit),
-            &mut p,
-            &mut on,
+        no_slip: bool,
+    ) -> Out {
+        let kernel = WendlandC2::new(2.0 * dx);
+        let lo = pos.iter().fold(Vector::repeat(1e9), |a, p| a.inf(p));
+        let hi = pos.iter().fold(Vector::repeat(-1e9), |a, p| a.sup(p));
+        let b = SearchBox {
+            min: lo - Vector::repeat(dx),
+            max: hi + Vector::repeat(dx),
+            periodic: [false, false],
+        };
+        let mut list = NeighbourList::new(kernel.support(), 0.0, &b).unwrap();
+        list.build(pos, &OpenMetric);
+        let ng = pos.len() - nf;
+        let fluid = FluidParams::new(1000.0, 20.0, 1e-3, dx);
+        let rho = vec![1000.0; nf];
+        let mut m = vec![0.0; ng];
+        let (mut p, mut r, mut v, mut visc, mut on) = (
+            vec![Real::NAN; ng],
+            vec![0.0; ng],
+            vec![0.0; ng],
+            vec![Vector::zeros(); ng],
+            vec![false; ng],
         );
-        (p, on, n)
+        let (active, _) = ghost_pressure(
+            &fluid,
+            &kernel,
+            &OpenMetric,
+            &list,
+            body_force,
+            dx * dx,
+            Real::NEG_INFINITY,
+            GhostInputs {
+                pos,
+                vel,
+                rho: &rho,
+                pressure,
+                acc: &vec![ghost_acc; ng],
+                no_slip: &vec![no_slip; ng],
+                n_fluid: nf,
+            },
+            GhostValues {
+                pressure: &mut p,
+                rho: &mut r,
+                volume: &mut v,
+                mass: &mut m,
+                visc_vel: &mut visc,
+                active: &mut on,
+            },
+        );
+        Out {
+            p,
+            on,
+            visc,
+            active,
+        }
     }
 
     #[test]
@@ -137,67 +308,52 @@ mod tests {
         // p_i = ρ g (H − y_i), f = (0, −g), a_j = 0: every term of the Shepard sum equals
         // ρ g (H − y_j), so the ghost pressure is the hydrostatic value at the ghost, to round-off.
         let (dx, rho, g, depth) = (0.05, 1000.0, 9.81, 1.0);
-        let (fluid_pos, ghost_pos) = layout(dx, 20, 4, 12);
-        let pressure: Vec<Real> = fluid_pos.iter().map(|p| rho * g * (depth - p.y)).collect();
+        let (pos, nf) = layout(dx, 20, 4, 12);
+        let vel = vec![Vector::zeros(); pos.len()];
+        let pressure: Vec<Real> = pos[..nf].iter().map(|p| rho * g * (depth - p.y)).collect();
         let f = Vector::new(0.0, -g);
-        let (p, on, n) = shepard(
-            dx,
-            &ghost_pos,
-            Vector::zeros(),
-            f,
-            &fluid_pos,
-            &pressure,
-            rho,
-        );
+        let o = run(dx, &pos, nf, &vel, &pressure, Vector::zeros(), f, false);
         // The fourth row lies 2h from the first fluid row: W = 0 there, so it is inactive.
-        assert_eq!(n, 36);
-        for ((q, pj), _) in ghost_pos.iter().zip(&p).zip(&on).filter(|(_, &a)| a) {
+        assert_eq!(o.active, 36);
+        for (q, (pj, _)) in pos[nf..].iter().zip(o.p.iter().zip(&o.on)).filter(|(_, (_, &a))| a) {
             assert!(q.y > -3.0 * dx, "{q:?}");
             let exact = rho * g * (depth - q.y);
-            assert!(
-                (pj - exact).abs() < 1e-9 * exact,
-                "{pj} vs {exact} at {q:?}"
-            );
+            assert!((pj - exact).abs() < 1e-9 * exact, "{pj} vs {exact} at {q:?}");
         }
         // An accelerating wall adds ρ a·r_ij: a wall accelerating upward at g doubles the gradient.
-        let (p2, _, _) = shepard(
-            dx,
-            &ghost_pos,
-            Vector::new(0.0, g),
-            f,
-            &fluid_pos,
-            &pressure,
-            rho,
-        );
-        for (((q, a), b), _) in ghost_pos
-            .iter()
-            .zip(&p2)
-            .zip(&p)
-            .zip(&on)
-            .filter(|(_, &a)| a)
-        {
-            assert!(a > b, "{q:?}");
+        let o2 = run(dx, &pos, nf, &vel, &pressure, Vector::new(0.0, g), f, false);
+        for ((a, b), _) in o2.p.iter().zip(&o.p).zip(&o.on).filter(|(_, &on)| on) {
+            assert!(a > b);
         }
-        assert!((ghost_density(rho, 20.0, 0.0, 400.0) - (rho + 1.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn no_slip_ghosts_mirror_the_fluid_velocity() {
+        // A uniform stream U over a wall at rest: ũ_j = U, so u_j^visc = −U; free-slip keeps u_j = 0.
+        let dx = 0.05;
+        let (pos, nf) = layout(dx, 10, 4, 12);
+        let mut vel = vec![Vector::new(1.0, 0.0); nf];
+        vel.resize(pos.len(), Vector::zeros());
+        let p = vec![0.0; nf];
+        let o = run(dx, &pos, nf, &vel, &p, Vector::zeros(), Vector::zeros(), true);
+        for (u, _) in o.visc.iter().zip(&o.on).filter(|(_, &a)| a) {
+            assert!((u - Vector::new(-1.0, 0.0)).norm() < 1e-12, "{u}");
+        }
+        let o = run(dx, &pos, nf, &vel, &p, Vector::zeros(), Vector::zeros(), false);
+        assert!(o.visc.iter().all(|u| *u == Vector::zeros()));
     }
 
     #[test]
     fn a_ghost_without_fluid_neighbours_is_inactive() {
         let dx = 0.1;
-        let (fluid_pos, _) = layout(dx, 3, 0, 3);
-        let ghosts = vec![Vector::new(5.0, 5.0), Vector::new(0.15, -0.05)];
-        let pressure = vec![1.0; fluid_pos.len()];
-        let (p, on, n) = shepard(
-            dx,
-            &ghosts,
-            Vector::zeros(),
-            Vector::zeros(),
-            &fluid_pos,
-            &pressure,
-            1.0,
-        );
-        assert_eq!(n, 1);
-        assert_eq!((on[0], p[0]), (false, 0.0));
-        assert!(on[1] && (p[1] - 1.0).abs() < 1e-14);
+        let (mut pos, nf) = layout(dx, 3, 0, 3);
+        pos.push(Vector::new(5.0, 5.0));
+        pos.push(Vector::new(0.15, -0.05));
+        let vel = vec![Vector::zeros(); pos.len()];
+        let p = vec![1.0; nf];
+        let o = run(dx, &pos, nf, &vel, &p, Vector::zeros(), Vector::zeros(), false);
+        assert_eq!(o.active, 1);
+        assert_eq!((o.on[0], o.p[0]), (false, 0.0));
+        assert!(o.on[1] && (o.p[1] - 1.0).abs() < 1e-12);
     }
 }

@@ -44,10 +44,21 @@ pub struct RateInputs<'a> {
     pub grad_rho: &'a [Vector],
     /// Free-surface classes (empty without a free surface: every particle is then interior).
     pub surface_class: &'a [SurfaceClass],
+    /// Per ghost (index j − n_fluid): the velocity the viscous term sees, u_j^visc (spec §7).
+    pub ghost_visc_vel: &'a [Vector],
+    /// Per ghost: whether its solid is no-slip (free-slip ghosts have no viscous term).
+    pub ghost_no_slip: &'a [bool],
+    /// Lower bound of F_ij = p_i + p_j for fluid–ghost pairs: 2 p_b with a free surface (a solid
+    /// never pulls fluid in; negative pressures there are the surface's truncation), −∞ otherwise.
+    pub ghost_pair_floor: Real,
 }
 
-/// The `continuity` and `momentum` passes: fills `acc` with Du_i/Dt and `drho` with Dρ_i/Dt.
-/// Returns the number of pairs within the support.
+/// The `continuity` and `momentum` passes: fills `acc` with Du_i/Dt and `drho` with Dρ_i/Dt for the
+/// `acc.len()` fluid particles. Indices j ≥ `acc.len()` in the inputs are ghosts (spec §7): they
+/// enter the divergence with their own u_j and V_j, the pressure term with F_ij = p_i + p_j, the
+/// viscous term with u_j^visc on no-slip solids (not at all on free-slip ones), and the δ-term with
+/// ⟨∇ρ⟩ᴸ_j := ⟨∇ρ⟩ᴸ_i. Returns the number of pairs within
+/// the support.
 #[allow(clippy::too_many_arguments)]
 pub fn fluid_rates<M: Metric>(
     fluid: &FluidParams,
@@ -74,7 +85,11 @@ pub fn fluid_rates<M: Metric>(
         pressure,
         grad_rho,
         surface_class,
+        ghost_visc_vel,
+        ghost_no_slip,
+        ghost_pair_floor,
     } = input;
+    let nf = acc.len();
     acc.par_iter_mut()
         .zip(drho.par_iter_mut())
         .enumerate()
@@ -105,17 +120,31 @@ pub fn fluid_rates<M: Metric>(
                 let v_j = volume[j];
                 let u_ji = vel[j] - ui;
                 div += divergence_term(-u_ji, grad_w, v_j);
+                let ghost = j >= nf;
                 if use_delta {
-                    let gj = if correction {
+                    // A ghost shows the fluid particle's own gradient (a choice, DESIGN "Walls"):
+                    // ψ_ij = 2(ρ_j − ρ_i) − 2⟨∇ρ⟩ᴸ_i·r_ji then vanishes when the ghost density is the
+                    // linear extension of the fluid's, as under hydrostatics.
+                    let gj = if ghost {
+                        gi
+                    } else if correction {
                         grad_rho[j]
                     } else {
                         Vector::zeros()
                     };
                     diff += diffusion_term(psi(rho_i, rho_j, gi, gj, r_ji), f, v_j);
                 }
-                press += grad_w * (pressure_pair(p_i, pressure[j], tic_i) * v_j);
-                if terms.viscosity {
-                    visc += grad_w * (viscous_pi(u_ji, r_ji, r2, eps_h2) * v_j);
+                if ghost {
+                    press += grad_w * ((p_i + pressure[j]).max(ghost_pair_floor) * v_j);
+                    if terms.viscosity && ghost_no_slip[j - nf] {
+                        let u_visc = ghost_visc_vel[j - nf] - ui;
+                        visc += grad_w * (viscous_pi(u_visc, r_ji, r2, eps_h2) * v_j);
+                    }
+                } else {
+                    press += grad_w * (pressure_pair(p_i, pressure[j], tic_i) * v_j);
+                    if terms.viscosity {
+                        visc += grad_w * (viscous_pi(u_ji, r_ji, r2, eps_h2) * v_j);
+                    }
                 }
             }
             let inv_rho = 1.0 / rho_i;
@@ -186,6 +215,9 @@ mod tests {
             pressure: &pressure,
             grad_rho: &[],
             surface_class: &[],
+            ghost_visc_vel: &[],
+            ghost_no_slip: &[],
+            ghost_pair_floor: Real::NEG_INFINITY,
         };
         fluid_rates(
             &fluid,
@@ -246,6 +278,9 @@ mod tests {
             pressure: &pressure,
             grad_rho: &[],
             surface_class: &[],
+            ghost_visc_vel: &[],
+            ghost_no_slip: &[],
+            ghost_pair_floor: Real::NEG_INFINITY,
         };
         fluid_rates(
             &fluid,

@@ -68,9 +68,26 @@ pub fn renormalisation_matrix(inverse: &Matrix) -> Matrix {
     }
 }
 
-/// The `renormalisation` pass. Returns the number of pairs within the support that it visited.
-#[allow(clippy::too_many_arguments)]
+/// The `renormalisation` pass for every particle of `out`. Returns the number of pairs within the
+/// support that it visited.
 pub fn renormalise<M: Metric>(
+    kernel: &WendlandC2,
+    metric: &M,
+    list: &NeighbourList,
+    pos: &[Vector],
+    rho: &[Real],
+    volume: &[Real],
+    out: &mut Renormalisation,
+) -> u64 {
+    let n = out.grad_rho.len();
+    renormalise_first(n, kernel, metric, list, pos, rho, volume, out)
+}
+
+/// The `renormalisation` pass for the first `n` particles of `out` (the fluid, when ghosts follow:
+/// their entries are the caller's, and they take part here only as neighbours j).
+#[allow(clippy::too_many_arguments)]
+pub fn renormalise_first<M: Metric>(
+    n: usize,
     kernel: &WendlandC2,
     metric: &M,
     list: &NeighbourList,
@@ -98,11 +115,10 @@ pub fn renormalise<M: Metric>(
         let l = renormalisation_matrix(&m);
         (l, l * g, smallest_eigenvalue(&m), -(l * s), pairs)
     };
-    let fields = out
-        .grad_rho
+    let fields = out.grad_rho[..n]
         .par_iter_mut()
-        .zip(out.lambda.par_iter_mut())
-        .zip(out.normal.par_iter_mut())
+        .zip(out.lambda[..n].par_iter_mut())
+        .zip(out.normal[..n].par_iter_mut())
         .enumerate()
         .with_min_len(256);
     if out.l.is_empty() {
@@ -115,7 +131,7 @@ pub fn renormalise<M: Metric>(
             .sum()
     } else {
         fields
-            .zip(out.l.par_iter_mut())
+            .zip(out.l[..n].par_iter_mut())
             .map(|((i, ((grad, lambda), normal)), l_out)| {
                 let (l, gr, la, nu, pairs) = sums(i);
                 (*l_out, *grad, *lambda, *normal) = (l, gr, la, nu);

@@ -80,7 +80,27 @@ pub fn surface_treatment(dr: Vector, lambda: Real, class: SurfaceClass, n: Vecto
     dr
 }
 
+/// Removes the part of a shift that points into a solid: `wall` = Σ_{ghost j} ∇_i W_ij V_j points
+/// from i towards the ghosts, and a particle is never shifted that way (the wall condition keeps
+/// fluid Δx/2 clear of the surface; a choice: the spec's law has no wall treatment).
+#[inline]
+pub fn away_from_walls(dr: Vector, wall: Vector) -> Vector {
+    let len = wall.norm();
+    if len == 0.0 || !len.is_finite() {
+        return dr;
+    }
+    let n = wall / len;
+    let into = dr.dot(&n);
+    if into > 0.0 {
+        dr - n * into
+    } else {
+        dr
+    }
+}
+
 /// The `particle_shifting` pass: writes δr̂_i into `shift` and returns (pairs, safeguard hits).
+/// Entries j ≥ `shift.len()` of the inputs are ghosts: they complete the support, and no shift
+/// points into them ([`away_from_walls`]).
 #[allow(clippy::too_many_arguments)]
 pub fn shift_displacements<M: Metric>(
     kernel: &WendlandC2,
@@ -98,6 +118,7 @@ pub fn shift_displacements<M: Metric>(
     let h = kernel.h;
     let support2 = kernel.support() * kernel.support();
     let scale = params.coefficient * dt * params.u_max / h * (2.0 * h) * (2.0 * h);
+    let n_fluid = shift.len();
     let w_dx = kernel.value(dx);
     let limit = params.limit * dx;
     shift
@@ -107,19 +128,24 @@ pub fn shift_displacements<M: Metric>(
         .map(|(i, out)| {
             let rho_i = rho[i];
             let mut sum = Vector::zeros();
+            let mut wall = Vector::zeros();
             let mut pairs = 0u64;
             for (j, r_ji, r2) in list.within(i, pos, metric, support2) {
                 pairs += 1;
                 let r = r2.sqrt();
                 let ratio = kernel.value(r) / w_dx;
                 let anti_clump = 1.0 + params.r * integer_power(ratio, params.n);
-                sum += r_ji
-                    * (kernel.neg_derivative_over_r(r) * anti_clump * mass[j] / (rho_i + rho[j]));
+                let f = kernel.neg_derivative_over_r(r);
+                sum += r_ji * (f * anti_clump * mass[j] / (rho_i + rho[j]));
+                if j >= n_fluid {
+                    wall += r_ji * (f * mass[j] / rho[j]);
+                }
             }
             let mut dr = sum * (-scale);
             if let Some(s) = surface {
                 dr = surface_treatment(dr, s.lambda[i], s.class[i], s.normal[i]);
             }
+            dr = away_from_walls(dr, wall);
             let len = dr.norm();
             let mut hit = 0u64;
             if len > limit {

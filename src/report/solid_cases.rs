@@ -1,0 +1,367 @@
+//! The validation cases with solids (spec §12, issue 4): hydrostatic tank, dam break, lid-driven
+//! cavity and floating box. Each runs its scene, samples what it measures, and returns its metrics.
+
+use std::collections::BTreeMap;
+
+use crate::body::Walls;
+use crate::math::{Real, Vector};
+use crate::scene::bodies::Placed;
+use crate::scene::{Region, Scene, ShapeDecl};
+use crate::solver::{Solver, StepError};
+use crate::sph::eos;
+use crate::sph::kernel::WendlandC2;
+
+/// Metrics by name.
+pub type Metrics = BTreeMap<String, Real>;
+
+/// Runs `solver` to `end`, calling `sample` at `samples` equally spaced times (the last at `end`).
+pub fn run_sampled(
+    solver: &mut Solver,
+    end: Real,
+    samples: usize,
+    progress: &mut (impl FnMut(&Solver, Real) + Send),
+    mut sample: impl FnMut(&Solver),
+) -> Result<(), StepError> {
+    let n = samples.max(1);
+    for k in 1..=n {
+        let t = end * k as Real / n as Real;
+        solver.advance_to(t, |s| progress(s, end))?;
+        sample(solver);
+    }
+    Ok(())
+}
+
+/// The pressure at a point by the ghost formula of spec §7, p(x) = Σ_i [p_i + ρ_i (−f)·(r_i − x)] W /
+/// Σ W over the fluid: a wall probe that extends the fluid's pressure to the wall with the body force.
+/// `None` where no fluid particle is within 2h.
+pub fn pressure_probe(scene: &Scene, solver: &Solver, x: Vector) -> Option<Real> {
+    let fluid = scene.fluid_params();
+    let kernel = WendlandC2::new(fluid.h);
+    let f = Vector::new(scene.fluid.gravity[0], scene.fluid.gravity[1]);
+    let p = solver.particles();
+    let support2 = kernel.support() * kernel.support();
+    let (mut num, mut den) = (0.0, 0.0);
+    for (r, &rho) in p.pos.iter().zip(&p.rho) {
+        let d = r - x;
+        let r2 = d.norm_squared();
+        if r2 < support2 {
+            let w = kernel.value(r2.sqrt());
+            num += (eos::pressure(&fluid, rho) - fluid.background_pressure - rho * f.dot(&d)) * w;
+            den += w;
+        }
+    }
+    (den > 0.0).then(|| num / den)
+}
+
+/// The velocity at a point by the Shepard sum over fluid particles and the ghosts' u_j^visc (the
+/// no-slip extension: the wall value is reproduced at the wall).
+pub fn velocity_probe(scene: &Scene, solver: &Solver, x: Vector) -> Vector {
+    let kernel = WendlandC2::new(scene.fluid_params().h);
+    let support2 = kernel.support() * kernel.support();
+    let (mut num, mut den) = (Vector::zeros(), 0.0);
+    let mut add = |r: &Vector, u: &Vector| {
+        let r2 = (r - x).norm_squared();
+        if r2 < support2 {
+            let w = kernel.value(r2.sqrt());
+            num += u * w;
+            den += w;
+        }
+    };
+    let p = solver.particles();
+    for (r, u) in p.pos.iter().zip(&p.vel) {
+        add(r, u);
+    }
+    if let Some(b) = solver.boundary() {
+        for (r, u) in b.pos.iter().zip(&b.visc_vel) {
+            add(r, u);
+        }
+    }
+    if den > 0.0 {
+        num / den
+    } else {
+        Vector::zeros()
+    }
+}
+
+fn walls_of(scene: &Scene) -> Option<Walls> {
+    scene.body.iter().find_map(|b| match b.placed() {
+        Placed::Walls(w) => Some(w),
+        _ => None,
+    })
+}
+
+fn gravity(scene: &Scene) -> Real {
+    Vector::new(scene.fluid.gravity[0], scene.fluid.gravity[1]).norm()
+}
+
+fn fluid_top(scene: &Scene) -> Real {
+    scene
+        .region
+        .iter()
+        .map(|r| match r {
+            Region::Rectangle { max, .. } => max[1],
+            Region::Circle { center, radius } => center[1] + radius,
+        })
+        .fold(Real::NEG_INFINITY, Real::max)
+}
+
+/// `hydrostatic`: the bottom pressure from wall probes on the middle half of the bottom, averaged
+/// over the last tenth of the run, against ρ0 g H; the largest particle speed over that time in
+/// units of √(gH).
+pub fn hydrostatic(
+    scene: &Scene,
+    solver: &mut Solver,
+    progress: &mut (impl FnMut(&Solver, Real) + Send),
+    metrics: &mut Metrics,
+) -> Result<(), StepError> {
+    let end = scene.time.end;
+    let g = gravity(scene);
+    let depth = fluid_top(scene);
+    let w = walls_of(scene).unwrap_or(Walls {
+        min: Vector::zeros(),
+        max: Vector::new(1.0, 1.0),
+        sides: [true; 4],
+    });
+    let width = w.max.x - w.min.x;
+    let probes: Vec<Vector> = (0..11)
+        .map(|k| Vector::new(w.min.x + width * (0.25 + 0.05 * k as Real), w.min.y))
+        .collect();
+    let samples = 200;
+    let (mut p_sum, mut p_count, mut speed, mut k) = (0.0, 0usize, 0.0f64, 0usize);
+    let mut bottom_force = 0.0;
+    run_sampled(solver, end, samples, progress, |s| {
+        k += 1;
+        if k > samples - samples / 10 {
+            for x in &probes {
+                if let Some(p) = pressure_probe(scene, s, *x) {
+                    p_sum += p;
+                    p_count += 1;
+                }
+            }
+            speed = speed.max(s.diagnostics().max_speed);
+            bottom_force += s.body_loads(0).map_or(0.0, |l| -l.force.y);
+        }
+    })?;
+    let exact = scene.fluid.density * g * (depth - w.min.y);
+    let mean = p_sum / p_count.max(1) as Real;
+    let weight = solver.particles().mass.iter().sum::<Real>() * g;
+    metrics.insert("bottom_pressure_exact".into(), exact);
+    metrics.insert("bottom_pressure_sph".into(), mean);
+    metrics.insert(
+        "bottom_pressure_rel_error".into(),
+        (mean - exact).abs() / exact,
+    );
+    metrics.insert(
+        "max_speed_over_sqrt_gh".into(),
+        speed / (g * (depth - w.min.y)).sqrt(),
+    );
+    // The tank carries the water's weight: the load on it against Σ m g.
+    let load = bottom_force / (samples / 10).max(1) as Real;
+    metrics.insert("tank_load_over_weight".into(), load / weight);
+    metrics.insert(
+        "max_density_deviation".into(),
+        solver.diagnostics().max_density_deviation,
+    );
+    Ok(())
+}
+
+/// Martin & Moyce 1952 (n² = 2), T = t √(2g/a), Z = front/a: a copy of
+/// `../shared/reference/martin_moyce_1952.csv`, embedded.
+const MARTIN_MOYCE: &str = include_str!("martin_moyce_1952.csv");
+
+/// The Martin & Moyce points with T ≤ `t_max`.
+pub fn martin_moyce(t_max: Real) -> Vec<(Real, Real)> {
+    MARTIN_MOYCE
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .filter_map(|l| {
+            let (t, z) = l.split_once(',')?;
+            Some((t.trim().parse().ok()?, z.trim().parse().ok()?))
+        })
+        .filter(|&(t, _)| t <= t_max)
+        .collect()
+}
+
+/// `dam_break`: the front (largest x of the fluid, from the left wall) against Martin & Moyce at
+/// each of their points with T ≤ 3; the largest relative error, and the density deviation.
+pub fn dam_break(
+    scene: &Scene,
+    solver: &mut Solver,
+    progress: &mut (impl FnMut(&Solver, Real) + Send),
+    metrics: &mut Metrics,
+) -> Result<(), StepError> {
+    let g = gravity(scene);
+    let (x0, a) = match scene.region.first() {
+        Some(Region::Rectangle { min, max }) => (min[0], max[0] - min[0]),
+        _ => (0.0, 1.0),
+    };
+    let scale = (2.0 * g / a).sqrt();
+    let mut worst: Real = 0.0;
+    let mut max_dev: Real = 0.0;
+    let points = martin_moyce(3.0);
+    let t_last = points.last().map_or(0.0, |p| p.0) / scale;
+    for (k, &(t_ref, z_ref)) in points.iter().enumerate() {
+        let t = t_ref / scale;
+        solver.advance_to(t, |s| progress(s, t_last))?;
+        let front = solver
+            .particles()
+            .pos
+            .iter()
+            .map(|p| p.x)
+            .fold(Real::NEG_INFINITY, Real::max);
+        let z = (front - x0) / a;
+        let err = (z - z_ref).abs() / z_ref;
+        worst = worst.max(err);
+        metrics.insert(format!("front_z_at_point_{k}"), z);
+        max_dev = max_dev.max(solver.diagnostics().max_density_deviation);
+    }
+    metrics.insert("front_max_rel_error".into(), worst);
+    metrics.insert("max_density_deviation".into(), max_dev);
+    Ok(())
+}
+
+/// Ghia, Ghia & Shin 1982 centre-line velocities: a copy of
+/// `../shared/reference/ghia_1982_cavity.csv`, embedded (line, coordinate, Re 100, Re 1000).
+const GHIA: &str = include_str!("ghia_1982_cavity.csv");
+
+fn ghia(re: Real) -> Vec<(bool, Real, Real)> {
+    let col = if re > 500.0 { 3 } else { 2 };
+    GHIA.lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with("line"))
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let coord = f.get(1)?.parse().ok()?;
+            let value = f.get(col)?.parse().ok()?;
+            Some((f.first()? == &"u_vs_y", coord, value))
+        })
+        .collect()
+}
+
+/// `cavity`: u on the vertical and v on the horizontal centre line against Ghia et al., averaged
+/// over the last tenth of the run (steady state), in lid-speed units.
+pub fn cavity(
+    scene: &Scene,
+    solver: &mut Solver,
+    progress: &mut (impl FnMut(&Solver, Real) + Send),
+    metrics: &mut Metrics,
+) -> Result<(), StepError> {
+    let end = scene.time.end;
+    let lid = scene
+        .body
+        .iter()
+        .map(|b| b.surface_velocity[0])
+        .fold(0.0, |a: Real, b| if b.abs() > a.abs() { b } else { a });
+    let w = walls_of(scene).unwrap_or(Walls {
+        min: Vector::zeros(),
+        max: Vector::new(1.0, 1.0),
+        sides: [true; 4],
+    });
+    let side = w.max.x - w.min.x;
+    let re = lid.abs() * side / scene.fluid.viscosity;
+    let points = ghia(re);
+    let at = |(u_line, c, _): &(bool, Real, Real)| {
+        if *u_line {
+            w.min + Vector::new(0.5 * side, c * side)
+        } else {
+            w.min + Vector::new(c * side, 0.5 * side)
+        }
+    };
+    let samples = 100;
+    let mut sums = vec![0.0; points.len()];
+    let (mut k, mut count) = (0usize, 0usize);
+    run_sampled(solver, end, samples, progress, |s| {
+        k += 1;
+        if k > samples - samples / 10 {
+            count += 1;
+            for (sum, pt) in sums.iter_mut().zip(&points) {
+                let u = velocity_probe(scene, s, at(pt));
+                *sum += if pt.0 { u.x } else { u.y } / lid;
+            }
+        }
+    })?;
+    let (mut eu, mut ev): (Real, Real) = (0.0, 0.0);
+    for (sum, (u_line, _, reference)) in sums.iter().zip(&points) {
+        let err = (sum / count.max(1) as Real - reference).abs();
+        if *u_line {
+            eu = eu.max(err);
+        } else {
+            ev = ev.max(err);
+        }
+    }
+    metrics.insert("reynolds_number".into(), re);
+    metrics.insert("u_centerline_max_abs_error".into(), eu);
+    metrics.insert("v_centerline_max_abs_error".into(), ev);
+    metrics.insert(
+        "max_density_deviation".into(),
+        solver.diagnostics().max_density_deviation,
+    );
+    Ok(())
+}
+
+/// `floating_body`: the draft (free-surface level far from the body minus the body's bottom),
+/// averaged over the last fifth of the run, against Archimedes' ρ_s/ρ_f · height; and the largest
+/// body speed.
+pub fn floating_body(
+    scene: &Scene,
+    solver: &mut Solver,
+    progress: &mut (impl FnMut(&Solver, Real) + Send),
+    metrics: &mut Metrics,
+) -> Result<(), StepError> {
+    let end = scene.time.end;
+    let Some((k_body, decl)) = scene
+        .body
+        .iter()
+        .enumerate()
+        .find(|(_, b)| matches!(b.shape, ShapeDecl::Box { .. }))
+    else {
+        return Ok(());
+    };
+    let (width, height) = match decl.shape {
+        ShapeDecl::Box { width, height } => (width, height),
+        _ => (1.0, 1.0),
+    };
+    let exact = decl.density.unwrap_or(0.0) / scene.fluid.density * height;
+    let w = walls_of(scene).unwrap_or(Walls {
+        min: Vector::zeros(),
+        max: Vector::new(1.0, 1.0),
+        sides: [true; 4],
+    });
+    let dx = scene.dx();
+    let reach = 4.0 * dx;
+    let samples = 100;
+    let (mut k, mut count, mut draft_sum, mut max_speed) = (0usize, 0usize, 0.0, 0.0f64);
+    run_sampled(solver, end, samples, progress, |s| {
+        k += 1;
+        let Some(b) = s.boundary() else { return };
+        let st = b.solids[k_body].state;
+        max_speed = max_speed.max(st.vel.norm());
+        if k > samples - samples / 5 {
+            // Free-surface level: the highest fluid particle (+ Δx/2) in the bands between the
+            // tank walls and the body, 2h clear of both.
+            let (left, right) = (st.pos.x - 0.5 * width, st.pos.x + 0.5 * width);
+            let level = s
+                .particles()
+                .pos
+                .iter()
+                .filter(|p| {
+                    (p.x > w.min.x + reach && p.x < left - reach)
+                        || (p.x > right + reach && p.x < w.max.x - reach)
+                })
+                .map(|p| p.y)
+                .fold(Real::NEG_INFINITY, Real::max)
+                + 0.5 * dx;
+            draft_sum += level - (st.pos.y - 0.5 * height);
+            count += 1;
+        }
+    })?;
+    let draft = draft_sum / count.max(1) as Real;
+    metrics.insert("draft_exact".into(), exact);
+    metrics.insert("draft_sph".into(), draft);
+    metrics.insert("draft_rel_error".into(), (draft - exact).abs() / exact);
+    metrics.insert("max_body_speed".into(), max_speed);
+    metrics.insert(
+        "max_density_deviation".into(),
+        solver.diagnostics().max_density_deviation,
+    );
+    Ok(())
+}

@@ -1,0 +1,448 @@
+//! `[[body]]`: solids in a scene (spec §7–9): walls, obstacles and floating or driven bodies, their
+//! checks, and their conversion to the solver's [`SolidSetup`] (ghosts on the fluid lattice).
+
+use serde::{Deserialize, Serialize};
+
+use super::{Scene, SceneError};
+use crate::body::{Dof, Motion, RigidBody, Shape, SolidSetup, WallCondition, Walls};
+use crate::body::BodyState;
+use crate::math::{Real, Vector};
+
+/// Points per side of a NACA outline (cosine-spaced): fine enough that the polygon's distance error
+/// is far below Δx at any usable resolution.
+const NACA_POINTS: usize = 200;
+
+/// `[[body]]`: one solid.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BodyDecl {
+    /// Unique name; the outputs are `<name>.x`, `<name>.fx`, ….
+    pub name: String,
+    /// The geometry.
+    pub shape: ShapeDecl,
+    /// Where the shape's own origin is placed (circle and box: centre; NACA: leading edge; polygon:
+    /// the origin its vertices are given from). Ignored for walls.
+    #[serde(default)]
+    pub position: [Real; 2],
+    /// Initial angle (rad, counter-clockwise).
+    #[serde(default)]
+    pub angle: Real,
+    /// Density of the solid (kg/m³); needed when a DOF is free: M = ρ_s A, I = ρ_s J.
+    pub density: Option<Real>,
+    /// `free_slip` (default) or `no_slip`.
+    #[serde(default = "default_wall")]
+    pub wall: WallCondition,
+    /// A velocity the surface carries without moving (a belt, a cavity lid).
+    #[serde(default)]
+    pub surface_velocity: [Real; 2],
+    /// Initial velocity of the centre of mass (free DOFs).
+    #[serde(default)]
+    pub velocity: [Real; 2],
+    /// Initial angular velocity (free DOF).
+    #[serde(default)]
+    pub angular_velocity: Real,
+    /// How each DOF moves (all fixed by default).
+    #[serde(default)]
+    pub motion: MotionDecl,
+}
+
+fn default_wall() -> WallCondition {
+    WallCondition::FreeSlip
+}
+
+/// A solid's geometry.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ShapeDecl {
+    /// Walls around the box [min, max], each side present or not.
+    Walls {
+        /// Lower corner of the fluid box.
+        min: [Real; 2],
+        /// Upper corner of the fluid box.
+        max: [Real; 2],
+        /// Present sides: any of `left`, `right`, `bottom`, `top`.
+        sides: Vec<Side>,
+    },
+    /// A disc.
+    Circle {
+        /// Radius.
+        radius: Real,
+    },
+    /// A rectangle centred at `position`.
+    Box {
+        /// Width (x before rotation).
+        width: Real,
+        /// Height.
+        height: Real,
+    },
+    /// A simple polygon, vertices relative to `position`.
+    Polygon {
+        /// Vertices in order.
+        vertices: Vec<[Real; 2]>,
+    },
+    /// A NACA 00tt profile, leading edge at `position`, chord along the body's x axis.
+    Naca {
+        /// Chord (body length).
+        chord: Real,
+        /// Thickness ratio (0.12 for NACA0012).
+        #[serde(default = "default_thickness")]
+        thickness: Real,
+        /// Closed trailing edge (−0.1036 coefficient).
+        #[serde(default)]
+        closed_trailing_edge: bool,
+    },
+}
+
+fn default_thickness() -> Real {
+    0.12
+}
+
+/// A side of a wall enclosure.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Side {
+    /// x = min.x.
+    Left,
+    /// x = max.x.
+    Right,
+    /// y = min.y.
+    Bottom,
+    /// y = max.y.
+    Top,
+}
+
+/// `[body.motion]`: the law of each DOF.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct MotionDecl {
+    /// x of the centre of mass.
+    pub x: DofDecl,
+    /// y of the centre of mass.
+    pub y: DofDecl,
+    /// The angle.
+    pub angle: DofDecl,
+}
+
+/// How a DOF moves: `"fixed"`, `"free"`, `"input"` (a rate set through a co-simulation input), or
+/// `{ prescribed = { velocity, amplitude, frequency, phase } }`:
+/// q(t) = q0 + velocity·t + amplitude·[sin(2π frequency t + phase) − sin(phase)].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum DofDecl {
+    /// Held.
+    #[default]
+    Fixed,
+    /// Moved by the fluid.
+    Free,
+    /// Rate from a co-simulation input (`[[variable]]` with target `body_velocity_x`, … and `body`).
+    Input,
+    /// A function of time.
+    Prescribed {
+        /// Constant rate.
+        #[serde(default)]
+        velocity: Real,
+        /// Oscillation amplitude.
+        #[serde(default)]
+        amplitude: Real,
+        /// Oscillation frequency (Hz).
+        #[serde(default)]
+        frequency: Real,
+        /// Phase (rad).
+        #[serde(default)]
+        phase: Real,
+    },
+}
+
+impl DofDecl {
+    fn dof(self) -> Dof {
+        match self {
+            DofDecl::Fixed => Dof::Fixed,
+            DofDecl::Free => Dof::Free,
+            DofDecl::Input => Dof::Input,
+            DofDecl::Prescribed {
+                velocity,
+                amplitude,
+                frequency,
+                phase,
+            } => Dof::Prescribed(Motion {
+                velocity,
+                amplitude,
+                frequency,
+                phase,
+            }),
+        }
+    }
+}
+
+/// A body's geometry in the world: a shape placed at a pose, or walls.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Placed {
+    /// A shape with its frame origin at `origin`, rotated by `angle`.
+    Shape {
+        /// The shape.
+        shape: Shape,
+        /// World position of the shape's origin.
+        origin: Vector,
+        /// Rotation.
+        angle: Real,
+    },
+    /// A wall enclosure.
+    Walls(Walls),
+}
+
+impl Placed {
+    /// Signed distance of a world point from the solid's surface (negative inside the solid).
+    pub fn signed_distance(&self, p: Vector) -> Real {
+        match self {
+            Placed::Shape {
+                shape,
+                origin,
+                angle,
+            } => {
+                let (c, s) = (angle.cos(), angle.sin());
+                let d = p - origin;
+                shape.signed_distance(Vector::new(c * d.x + s * d.y, -s * d.x + c * d.y))
+            }
+            Placed::Walls(w) => w.clearance(p),
+        }
+    }
+}
+
+impl BodyDecl {
+    /// The geometry in the world at t = 0.
+    pub fn placed(&self) -> Placed {
+        let origin = Vector::new(self.position[0], self.position[1]);
+        let shape = match &self.shape {
+            ShapeDecl::Walls { min, max, sides } => {
+                let has = |s: Side| sides.contains(&s);
+                return Placed::Walls(Walls {
+                    min: Vector::new(min[0], min[1]),
+                    max: Vector::new(max[0], max[1]),
+                    sides: [
+                        has(Side::Left),
+                        has(Side::Right),
+                        has(Side::Bottom),
+                        has(Side::Top),
+                    ],
+                });
+            }
+            ShapeDecl::Circle { radius } => Shape::Circle { radius: *radius },
+            ShapeDecl::Box { width, height } => Shape::Box {
+                half: Vector::new(0.5 * width, 0.5 * height),
+            },
+            ShapeDecl::Polygon { vertices } => Shape::Polygon {
+                vertices: vertices.iter().map(|v| Vector::new(v[0], v[1])).collect(),
+            },
+            ShapeDecl::Naca {
+                chord,
+                thickness,
+                closed_trailing_edge,
+            } => Shape::naca(*chord, *thickness, *closed_trailing_edge, NACA_POINTS),
+        };
+        Placed::Shape {
+            shape,
+            origin,
+            angle: self.angle,
+        }
+    }
+
+    /// Whether this is a wall enclosure.
+    pub fn is_walls(&self) -> bool {
+        matches!(self.shape, ShapeDecl::Walls { .. })
+    }
+
+    fn dofs(&self) -> [Dof; 3] {
+        [
+            self.motion.x.dof(),
+            self.motion.y.dof(),
+            self.motion.angle.dof(),
+        ]
+    }
+
+    /// The solid's area A (0 for walls).
+    pub fn area(&self) -> Real {
+        match self.placed() {
+            Placed::Shape { shape, .. } => shape.area(),
+            Placed::Walls(_) => 0.0,
+        }
+    }
+
+    /// The rigid body and its ghosts at t = 0 on the lattice (k + ½)Δx from `origin`, `depth` deep.
+    pub fn setup(&self, dx: Real, lattice_origin: Vector, depth: Real) -> SolidSetup {
+        let placed = self.placed();
+        let density = self.density.unwrap_or(Real::INFINITY);
+        let (ghosts, centre, mass, inertia) = match &placed {
+            Placed::Walls(w) => (
+                w.ghost_lattice(dx, lattice_origin, depth),
+                0.5 * (w.min + w.max),
+                Real::INFINITY,
+                Real::INFINITY,
+            ),
+            Placed::Shape {
+                shape,
+                origin,
+                angle,
+            } => {
+                let (c, s) = (angle.cos(), angle.sin());
+                let cb = shape.centroid();
+                let centre = origin + Vector::new(c * cb.x - s * cb.y, s * cb.x + c * cb.y);
+                (
+                    shape.ghost_lattice(dx, lattice_origin, *origin, *angle, depth),
+                    centre,
+                    density * shape.area(),
+                    density * shape.polar_moment(),
+                )
+            }
+        };
+        SolidSetup {
+            body: RigidBody {
+                name: self.name.clone(),
+                mass,
+                inertia,
+                dofs: self.dofs(),
+                wall: self.wall,
+                surface_velocity: Vector::new(self.surface_velocity[0], self.surface_velocity[1]),
+                initial: BodyState {
+                    pos: centre,
+                    angle: self.angle,
+                    vel: Vector::new(self.velocity[0], self.velocity[1]),
+                    omega: self.angular_velocity,
+                    acc: Vector::zeros(),
+                    alpha: 0.0,
+                },
+            },
+            ghosts,
+        }
+    }
+
+    /// Checks the body's fields; `field` is its dotted path (`body[2]`).
+    pub fn validate(&self, field: &str) -> Result<(), SceneError> {
+        let bad = |f: &str, reason: String| SceneError::Invalid {
+            field: format!("{field}.{f}"),
+            reason,
+        };
+        let pos = |f: &str, v: Real| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(bad(f, format!("must be finite and > 0 (got {v})")))
+            }
+        };
+        let fin = |f: &str, v: &[Real]| match v.iter().find(|x| !x.is_finite()) {
+            Some(x) => Err(bad(f, format!("must be finite (got {x})"))),
+            None => Ok(()),
+        };
+        if self.name.is_empty()
+            || !self
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_')
+        {
+            return Err(bad(
+                "name",
+                format!(
+                    "`{}` must be non-empty letters, digits and `_`",
+                    self.name
+                ),
+            ));
+        }
+        fin("position", &self.position)?;
+        fin("angle", &[self.angle])?;
+        fin("surface_velocity", &self.surface_velocity)?;
+        fin("velocity", &self.velocity)?;
+        fin("angular_velocity", &[self.angular_velocity])?;
+        match &self.shape {
+            ShapeDecl::Walls { min, max, sides } => {
+                fin("shape.min", min)?;
+                fin("shape.max", max)?;
+                if max[0] <= min[0] || max[1] <= min[1] {
+                    return Err(bad("shape.max", "must exceed shape.min on both axes".into()));
+                }
+                if sides.is_empty() {
+                    return Err(bad("shape.sides", "must name at least one side".into()));
+                }
+            }
+            ShapeDecl::Circle { radius } => pos("shape.radius", *radius)?,
+            ShapeDecl::Box { width, height } => {
+                pos("shape.width", *width)?;
+                pos("shape.height", *height)?;
+            }
+            ShapeDecl::Polygon { vertices } => {
+                if vertices.len() < 3 {
+                    return Err(bad("shape.vertices", "needs at least 3 vertices".into()));
+                }
+                for v in vertices {
+                    fin("shape.vertices", v)?;
+                }
+                if self.area() <= 0.0 {
+                    return Err(bad("shape.vertices", "the polygon has no area".into()));
+                }
+            }
+            ShapeDecl::Naca {
+                chord, thickness, ..
+            } => {
+                pos("shape.chord", *chord)?;
+                if !(thickness.is_finite() && *thickness > 0.0 && *thickness <= 0.5) {
+                    return Err(bad(
+                        "shape.thickness",
+                        format!("must be in (0, 0.5] (got {thickness})"),
+                    ));
+                }
+            }
+        }
+        let dofs = [
+            ("motion.x", self.motion.x),
+            ("motion.y", self.motion.y),
+            ("motion.angle", self.motion.angle),
+        ];
+        for (f, d) in dofs {
+            if let DofDecl::Prescribed {
+                velocity,
+                amplitude,
+                frequency,
+                phase,
+            } = d
+            {
+                fin(f, &[velocity, amplitude, frequency, phase])?;
+            }
+            if self.is_walls() && d != DofDecl::Fixed {
+                return Err(bad(f, "walls cannot move: every DOF must be `fixed`".into()));
+            }
+        }
+        let free = dofs.iter().any(|(_, d)| *d == DofDecl::Free);
+        match self.density {
+            Some(rho) => pos("density", rho)?,
+            None if free => {
+                return Err(bad(
+                    "density",
+                    "is required when a DOF is `free` (M = density * area)".into(),
+                ))
+            }
+            None => {}
+        }
+        Ok(())
+    }
+}
+
+impl Scene {
+    /// Ghost depth: the support radius 2h = 4Δx (spec §7); thin bodies are filled whole.
+    pub fn ghost_depth(&self) -> Real {
+        4.0 * self.dx()
+    }
+
+    /// The solids with their ghosts at t = 0, on the fluid's lattice.
+    pub fn solids(&self) -> Vec<SolidSetup> {
+        let origin = Vector::new(self.domain.min[0], self.domain.min[1]);
+        self.body
+            .iter()
+            .map(|b| b.setup(self.dx(), origin, self.ghost_depth()))
+            .collect()
+    }
+
+    /// Whether a fluid lattice point at `p` is kept: outside every solid and at least Δx/2 from its
+    /// surface (spec §7).
+    pub fn clear_of_solids(&self, p: Vector, placed: &[Placed]) -> bool {
+        let gap = crate::body::shape::FLUID_CLEARANCE * self.dx();
+        placed.iter().all(|s| s.signed_distance(p) >= gap)
+    }
+}

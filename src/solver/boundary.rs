@@ -1,0 +1,344 @@
+//! The solids of a solver: their ghost particles (spec §7), the loads on them (spec §8) and their
+//! rigid-body states integrated with the fluid (spec §9).
+//!
+//! Ghosts are stored solid by solid. Each keeps its offset from the solid's centre at t = 0; every
+//! right-hand side places it at r_c + R(θ − θ0) offset with the solid's velocity and acceleration
+//! there.
+
+use std::ops::Range;
+
+use rayon::prelude::*;
+
+use crate::body::rigid::cross;
+use crate::body::{BodyLoads, BodyState, Dof, RigidBody, SolidSetup, WallCondition};
+use crate::math::{Real, Vector};
+use crate::sph::ghosts::GhostLoad;
+
+/// Sign-alternating growing accelerations in a row that count as the added-mass instability.
+pub const ADDED_MASS_FLIPS: u32 = 6;
+/// Growth factor between successive accelerations of opposite sign that counts as growing.
+pub const ADDED_MASS_GROWTH: Real = 1.2;
+
+/// One solid in the solver.
+#[derive(Debug, Clone)]
+pub struct SolidState {
+    /// Constants.
+    pub body: RigidBody,
+    /// State now (at the current stage during a step).
+    pub state: BodyState,
+    /// Loads at the last evaluation.
+    pub loads: BodyLoads,
+    /// Rates of the input DOFs (x, y, θ), set by the co-simulation master.
+    pub input_rate: [Real; 3],
+    start: BodyState,
+    sum: BodyState,
+    watch: [(Real, u32); 3],
+}
+
+/// All solids and their ghosts.
+#[derive(Debug, Clone)]
+pub struct Boundary {
+    /// The solids, in scene order.
+    pub solids: Vec<SolidState>,
+    ranges: Vec<Range<usize>>,
+    offset: Vec<Vector>,
+    owner: Vec<u32>,
+    /// World positions of the ghosts.
+    pub pos: Vec<Vector>,
+    /// Ghost velocities u_j (solid motion plus surface velocity).
+    pub vel: Vec<Vector>,
+    /// Ghost accelerations a_j.
+    pub acc: Vec<Vector>,
+    /// Per ghost: whether its solid is no-slip.
+    pub no_slip: Vec<bool>,
+    /// u_j^visc of the last evaluation.
+    pub visc_vel: Vec<Vector>,
+    /// Whether each ghost had a fluid neighbour at the last evaluation.
+    pub active: Vec<bool>,
+    /// Per-ghost loads of the last evaluation.
+    pub loads: Vec<GhostLoad>,
+    /// Whether any solid moves (otherwise ghost kinematics are set once).
+    pub moving: bool,
+    /// Whether any solid has a free DOF (otherwise loads are only needed for outputs).
+    pub free: bool,
+}
+
+impl Boundary {
+    /// The boundary of `solids`; `None` without solids.
+    pub fn new(solids: &[SolidSetup]) -> Option<Self> {
+        if solids.is_empty() {
+            return None;
+        }
+        let mut b = Boundary {
+            solids: Vec::new(),
+            ranges: Vec::new(),
+            offset: Vec::new(),
+            owner: Vec::new(),
+            pos: Vec::new(),
+            vel: Vec::new(),
+            acc: Vec::new(),
+            no_slip: Vec::new(),
+            visc_vel: Vec::new(),
+            active: Vec::new(),
+            loads: Vec::new(),
+            moving: false,
+            free: false,
+        };
+        for (k, s) in solids.iter().enumerate() {
+            let start = b.offset.len();
+            for g in &s.ghosts {
+                b.offset.push(g - s.body.initial.pos);
+                b.owner.push(k as u32);
+                b.no_slip.push(s.body.wall == WallCondition::NoSlip);
+            }
+            b.ranges.push(start..b.offset.len());
+            b.moving |= !s.body.is_static();
+            b.free |= s.body.has_free_dof();
+            b.solids.push(SolidState {
+                body: s.body.clone(),
+                state: s.body.initial,
+                loads: BodyLoads::default(),
+                input_rate: [0.0; 3],
+                start: s.body.initial,
+                sum: BodyState::default(),
+                watch: [(0.0, 0); 3],
+            });
+        }
+        let n = b.offset.len();
+        b.pos.resize(n, Vector::zeros());
+        b.vel.resize(n, Vector::zeros());
+        b.acc.resize(n, Vector::zeros());
+        b.visc_vel.resize(n, Vector::zeros());
+        b.active.resize(n, false);
+        b.loads.resize(n, GhostLoad::default());
+        b.place();
+        Some(b)
+    }
+
+    /// Number of ghosts.
+    pub fn len(&self) -> usize {
+        self.offset.len()
+    }
+
+    /// Whether there are no ghosts.
+    pub fn is_empty(&self) -> bool {
+        self.offset.is_empty()
+    }
+
+    /// The ghosts of solid k (indices into the ghost arrays).
+    pub fn range(&self, k: usize) -> Range<usize> {
+        self.ranges[k].clone()
+    }
+
+    /// Places every ghost from its solid's state: r_j = r_c + R(θ − θ0) d_j, u_j = V_c + ω × (r_j − r_c)
+    /// + surface velocity, a_j = a_c + α × (r_j − r_c) − ω² (r_j − r_c) (spec §7).
+    pub fn place(&mut self) {
+        let solids = &self.solids;
+        let offset = &self.offset;
+        let owner = &self.owner;
+        self.pos
+            .par_iter_mut()
+            .zip(self.vel.par_iter_mut())
+            .zip(self.acc.par_iter_mut())
+            .enumerate()
+            .with_min_len(1024)
+            .for_each(|(g, ((x, u), a))| {
+                let s = &solids[owner[g] as usize];
+                let st = &s.state;
+                let turn = st.angle - s.body.initial.angle;
+                let (c, sn) = (turn.cos(), turn.sin());
+                let d = offset[g];
+                let arm = Vector::new(c * d.x - sn * d.y, sn * d.x + c * d.y);
+                *x = st.pos + arm;
+                *u = st.point_velocity(arm) + s.body.surface_velocity;
+                *a = st.point_acceleration(arm);
+            });
+    }
+
+    /// Sums the per-ghost loads into each solid's force, torque about r_c and power (spec §8).
+    /// Serial per solid in ghost order, so the sums are reproducible.
+    pub fn sum_loads(&mut self) {
+        for (k, s) in self.solids.iter_mut().enumerate() {
+            let mut l = BodyLoads::default();
+            let rc = s.state.pos;
+            for g in self.ranges[k].clone() {
+                let gl = self.loads[g];
+                let arm = self.pos[g] - rc;
+                l.pressure_force += gl.pressure;
+                l.viscous_force += gl.viscous;
+                l.pressure_torque += cross(arm, gl.pressure);
+                l.viscous_torque += cross(arm, gl.viscous);
+                // The pair force on the fluid is −(gl.pressure + gl.viscous).
+                l.power -= (gl.pressure + gl.viscous).dot(&self.vel[g]);
+            }
+            l.force = l.pressure_force + l.viscous_force;
+            l.torque = l.pressure_torque + l.viscous_torque;
+            s.loads = l;
+        }
+    }
+
+    /// Evaluates the free DOFs' accelerations from the loads of the last evaluation (spec §9) into
+    /// each solid's state.
+    pub fn accelerate(&mut self, body_force: Vector) {
+        for s in &mut self.solids {
+            let (a, alpha) = s.body.free_accelerations(&s.loads, body_force);
+            for k in 0..3 {
+                if s.body.dofs[k].is_free() {
+                    match k {
+                        0 => s.state.acc.x = a.x,
+                        1 => s.state.acc.y = a.y,
+                        _ => s.state.alpha = alpha,
+                    }
+                }
+            }
+        }
+    }
+
+    /// Saves the start-of-step states.
+    pub fn save_start(&mut self) {
+        for s in &mut self.solids {
+            s.start = s.state;
+        }
+    }
+
+    /// Back to the start-of-step states (a failed step).
+    pub fn restore_start(&mut self) {
+        for s in &mut self.solids {
+            s.state = s.start;
+        }
+        self.place();
+    }
+
+    /// A Runge–Kutta stage update of the free DOFs, mirroring the fluid's (spec §11): the stage's
+    /// rates k = (V, ω, dV/dt, dω/dt) are added to the weighted sum with weight `w`; the state becomes
+    /// start + `c`·Δt·k (stages 1–3) or start + Δt·Σ (the last). Kinematic DOFs are then set at time
+    /// `t_next`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn rk_stage(
+        &mut self,
+        first: bool,
+        last: bool,
+        w: Real,
+        c: Real,
+        dt: Real,
+        t_step: Real,
+        t_next: Real,
+    ) {
+        for s in &mut self.solids {
+            let k = s.state;
+            if first {
+                s.sum = BodyState::default();
+            }
+            s.sum.pos += k.vel * w;
+            s.sum.angle += k.omega * w;
+            s.sum.vel += k.acc * w;
+            s.sum.omega += k.alpha * w;
+            let s0 = s.start;
+            let mut next = k;
+            if last {
+                next.pos = s0.pos + s.sum.pos * dt;
+                next.angle = s0.angle + s.sum.angle * dt;
+                next.vel = s0.vel + s.sum.vel * dt;
+                next.omega = s0.omega + s.sum.omega * dt;
+            } else {
+                next.pos = s0.pos + k.vel * (c * dt);
+                next.angle = s0.angle + k.omega * (c * dt);
+                next.vel = s0.vel + k.acc * (c * dt);
+                next.omega = s0.omega + k.alpha * (c * dt);
+            }
+            s.state = next;
+            s.body
+                .apply_kinematic_dofs(&mut s.state, &s0, t_next, t_step, s.input_rate);
+        }
+    }
+
+    /// The leapfrog's drift to the midpoint (r½ = r + Δt/2 V, V½ = V + Δt/2 a) and, after the
+    /// evaluation there, the kick and second drift (V' = V + Δt a½, r' = r + Δt/2 (V + V')).
+    pub fn leapfrog(&mut self, kick: bool, dt: Real, t_step: Real, t_next: Real) {
+        let half = 0.5 * dt;
+        for s in &mut self.solids {
+            let s0 = s.start;
+            let k = s.state;
+            let mut next = k;
+            if kick {
+                let v1 = s0.vel + k.acc * dt;
+                let w1 = s0.omega + k.alpha * dt;
+                next.pos = s0.pos + (s0.vel + v1) * half;
+                next.angle = s0.angle + (s0.omega + w1) * half;
+                next.vel = v1;
+                next.omega = w1;
+            } else {
+                next.pos = s0.pos + s0.vel * half;
+                next.angle = s0.angle + s0.omega * half;
+                next.vel = s0.vel + s0.acc * half;
+                next.omega = s0.omega + s0.alpha * half;
+            }
+            s.state = next;
+            s.body
+                .apply_kinematic_dofs(&mut s.state, &s0, t_next, t_step, s.input_rate);
+        }
+    }
+
+    /// After a completed step: the added-mass watch (spec §9). A free DOF whose acceleration changed
+    /// sign and grew by more than [`ADDED_MASS_GROWTH`] for [`ADDED_MASS_FLIPS`] steps in a row, while
+    /// above `floor`, is the explicit coupling going unstable. Returns (solid, DOF, acceleration) of
+    /// the first such DOF, or of a non-finite state.
+    pub fn added_mass_check(&mut self, floor: Real) -> Option<(usize, usize, Real)> {
+        for (b, s) in self.solids.iter_mut().enumerate() {
+            for k in 0..3 {
+                if !s.body.dofs[k].is_free() {
+                    continue;
+                }
+                let (q, v, a) = s.state.dof(k);
+                if !(q.is_finite() && v.is_finite() && a.is_finite()) {
+                    return Some((b, k, a));
+                }
+                let (prev, flips) = &mut s.watch[k];
+                let growing = a * *prev < 0.0 && a.abs() > ADDED_MASS_GROWTH * prev.abs();
+                *flips = if growing && a.abs() > floor { *flips + 1 } else { 0 };
+                *prev = a;
+                if *flips >= ADDED_MASS_FLIPS {
+                    return Some((b, k, a));
+                }
+            }
+        }
+        None
+    }
+
+    /// Clears the added-mass watch (after a restore).
+    pub fn reset_watch(&mut self) {
+        for s in &mut self.solids {
+            s.watch = [(0.0, 0); 3];
+        }
+    }
+
+    /// The solids' states, for saving.
+    pub fn states(&self) -> impl Iterator<Item = BodyState> + '_ {
+        self.solids.iter().map(|s| s.state)
+    }
+
+    /// Restores saved states (same solids, same order).
+    pub fn set_states(&mut self, states: &[BodyState]) {
+        for (s, st) in self.solids.iter_mut().zip(states) {
+            s.state = *st;
+            s.start = *st;
+        }
+        self.reset_watch();
+        self.place();
+    }
+
+    /// Sets the kinematic DOFs at time t (used at start-up and after a restore).
+    pub fn set_kinematics(&mut self, t: Real) {
+        for s in &mut self.solids {
+            let s0 = s.state;
+            s.body
+                .apply_kinematic_dofs(&mut s.state, &s0, t, t, s.input_rate);
+        }
+        self.place();
+    }
+
+    /// Whether solid k's DOF d is an input.
+    pub fn is_input(&self, k: usize, d: usize) -> bool {
+        matches!(self.solids[k].body.dofs[d], Dof::Input)
+    }
+}
