@@ -76,4 +76,10 @@ fn steady_state_steps_do_not_allocate() {
     assert_eq!(tgv, 0, "taylor_green: {tgv} allocations in 45 steps");
     let drop = allocations_in_steps("elliptical_drop", 25, 45);
     assert_eq!(drop, 0, "elliptical_drop: {drop} allocations in 45 steps");
+    // Walls and a free body: ghost kinematics, ghost pressure, loads and rigid-body stages.
+    let floating = allocations_in_steps("floating_body", 25, 45);
+    assert_eq!(
+        floating, 0,
+        "floating_body: {floating} allocations in 45 steps"
+    );
 }

@@ -67,7 +67,10 @@ position = [1.0, 0.5]
             checked += 1;
             assert!((sum - 1.0).abs() < tolerance, "Shepard sum {sum} at {x:?}");
         }
-        assert!((x - Vector::new(1.0, 0.5)).norm() >= 0.3 + 0.5 * dx - 1e-9, "{x:?}");
+        assert!(
+            (x - Vector::new(1.0, 0.5)).norm() >= 0.3 + 0.5 * dx - 1e-9,
+            "{x:?}"
+        );
     }
     assert!(checked > 200, "{checked} particles next to solids");
 }
@@ -75,7 +78,8 @@ position = [1.0, 0.5]
 fn still_water_with(body: &str, overrides: &[&str]) -> Scene {
     let mut o: Vec<String> = vec!["resolution.particles=20".into()];
     o.extend(overrides.iter().map(|s| s.to_string()));
-    let src = apply_overrides(sph_cosim::scene::builtin_source("hydrostatic").unwrap(), &o).unwrap();
+    let src =
+        apply_overrides(sph_cosim::scene::builtin_source("hydrostatic").unwrap(), &o).unwrap();
     Scene::from_toml(&format!("{src}{body}")).unwrap()
 }
 
@@ -218,7 +222,11 @@ end = 0.2
     s.advance_to(0.2, |_| {}).ok();
     let b = &s.boundary().unwrap().solids[0];
     let t = s.time();
-    assert!((b.state.pos.y - (9.0 - 0.5 * 9.81 * t * t)).abs() < 1e-9, "{}", b.state.pos.y);
+    assert!(
+        (b.state.pos.y - (9.0 - 0.5 * 9.81 * t * t)).abs() < 1e-9,
+        "{}",
+        b.state.pos.y
+    );
     assert!((b.state.vel.y + 9.81 * t).abs() < 1e-9);
     assert!((b.state.pos.x - 5.0).abs() < 1e-12 && b.state.angle.abs() < 1e-12);
     assert_eq!(b.loads.force, Vector::zeros());
@@ -268,7 +276,10 @@ end = 0.2
         let b = s.boundary().unwrap();
         let st = b.solids[1].state;
         let w = 2.0 * PI * 2.0;
-        assert!((st.pos.x - (1.0 + 0.01 * (w * t).sin())).abs() < 1e-12, "{t}");
+        assert!(
+            (st.pos.x - (1.0 + 0.01 * (w * t).sin())).abs() < 1e-12,
+            "{t}"
+        );
         assert!((st.vel.x - 0.01 * w * (w * t).cos()).abs() < 1e-10);
         assert!((st.angle - 0.5 * t).abs() < 1e-12);
         assert_eq!(st.pos.y, 0.5);

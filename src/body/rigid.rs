@@ -110,7 +110,8 @@ impl BodyState {
 
     /// Acceleration of the material point at arm `r − r_c`: a_c + α × r − ω² r.
     pub fn point_acceleration(&self, arm: Vector) -> Vector {
-        self.acc + Vector::new(-self.alpha * arm.y, self.alpha * arm.x) - arm * (self.omega * self.omega)
+        self.acc + Vector::new(-self.alpha * arm.y, self.alpha * arm.x)
+            - arm * (self.omega * self.omega)
     }
 }
 

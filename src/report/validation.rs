@@ -5,9 +5,9 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use super::solid_cases;
 use crate::math::{Real, Vector, PI};
 use crate::scene::{Region, Scene, SceneError};
-use super::solid_cases;
 use crate::solver::{Integrator, Solver, SolverError, StepError};
 
 /// The cases `validate` knows, with the reference each compares against.
@@ -135,7 +135,9 @@ pub fn run_case(
     let mut solver = Solver::new(scene.solver_config(), scene.particles())?;
     let mut metrics = BTreeMap::new();
     match name {
-        "hydrostatic" => solid_cases::hydrostatic(&scene, &mut solver, &mut progress, &mut metrics)?,
+        "hydrostatic" => {
+            solid_cases::hydrostatic(&scene, &mut solver, &mut progress, &mut metrics)?
+        }
         "dam_break" => solid_cases::dam_break(&scene, &mut solver, &mut progress, &mut metrics)?,
         "cavity" => solid_cases::cavity(&scene, &mut solver, &mut progress, &mut metrics)?,
         "floating_body" => {

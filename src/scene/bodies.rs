@@ -4,8 +4,8 @@
 use serde::{Deserialize, Serialize};
 
 use super::{Scene, SceneError};
-use crate::body::{Dof, Motion, RigidBody, Shape, SolidSetup, WallCondition, Walls};
 use crate::body::BodyState;
+use crate::body::{Dof, Motion, RigidBody, Shape, SolidSetup, WallCondition, Walls};
 use crate::math::{Real, Vector};
 
 /// Points per side of a NACA outline (cosine-spaced): fine enough that the polygon's distance error
@@ -340,10 +340,7 @@ impl BodyDecl {
         {
             return Err(bad(
                 "name",
-                format!(
-                    "`{}` must be non-empty letters, digits and `_`",
-                    self.name
-                ),
+                format!("`{}` must be non-empty letters, digits and `_`", self.name),
             ));
         }
         fin("position", &self.position)?;
@@ -356,7 +353,10 @@ impl BodyDecl {
                 fin("shape.min", min)?;
                 fin("shape.max", max)?;
                 if max[0] <= min[0] || max[1] <= min[1] {
-                    return Err(bad("shape.max", "must exceed shape.min on both axes".into()));
+                    return Err(bad(
+                        "shape.max",
+                        "must exceed shape.min on both axes".into(),
+                    ));
                 }
                 if sides.is_empty() {
                     return Err(bad("shape.sides", "must name at least one side".into()));
@@ -406,7 +406,10 @@ impl BodyDecl {
                 fin(f, &[velocity, amplitude, frequency, phase])?;
             }
             if self.is_walls() && d != DofDecl::Fixed {
-                return Err(bad(f, "walls cannot move: every DOF must be `fixed`".into()));
+                return Err(bad(
+                    f,
+                    "walls cannot move: every DOF must be `fixed`".into(),
+                ));
             }
         }
         let free = dofs.iter().any(|(_, d)| *d == DofDecl::Free);
@@ -432,7 +435,7 @@ impl Scene {
 
     /// The solids with their ghosts at t = 0, on the fluid's lattice.
     pub fn solids(&self) -> Vec<SolidSetup> {
-        let origin = Vector::new(self.domain.min[0], self.domain.min[1]);
+        let origin = self.lattice_origin();
         self.body
             .iter()
             .map(|b| b.setup(self.dx(), origin, self.ghost_depth()))

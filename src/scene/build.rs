@@ -182,7 +182,7 @@ impl Scene {
         let fluid = self.fluid_params();
         let mut out = ParticleSet::default();
         let mut seen = std::collections::BTreeSet::new();
-        let origin = Vector::new(self.domain.min[0], self.domain.min[1]);
+        let origin = self.lattice_origin();
         let placed: Vec<_> = self.body.iter().map(|b| b.placed()).collect();
         for region in &self.region {
             let (lo, hi, anchor) = match region {

@@ -265,6 +265,10 @@ pub struct ResolutionSection {
     pub reference_length: Real,
     /// Particles across the reference length (`--resolution`).
     pub particles: u32,
+    /// A point the particle lattice is aligned with: lattice points are at origin + (k + ½)Δx
+    /// (default: the domain's lower corner). Put it on a wall so that walls fall between lattice
+    /// rows at any resolution.
+    pub origin: Option<[Real; 2]>,
 }
 
 /// `[[region]]`: a shape filled with fluid particles on the lattice.
@@ -536,6 +540,12 @@ impl Scene {
                 builtin_source(name_or_path)?.to_string()
             };
         Self::from_toml(&apply_overrides(&source, overrides)?)
+    }
+
+    /// The lattice anchor: `resolution.origin`, or the domain's lower corner.
+    pub fn lattice_origin(&self) -> crate::math::Vector {
+        let o = self.resolution.origin.unwrap_or(self.domain.min);
+        crate::math::Vector::new(o[0], o[1])
     }
 
     /// Particle spacing Δx.

@@ -71,6 +71,9 @@ impl Scene {
             "resolution.reference_length",
             self.resolution.reference_length,
         )?;
+        if let Some(o) = &self.resolution.origin {
+            finite("resolution.origin", o)?;
+        }
         if self.resolution.particles < 4 {
             return Err(invalid(
                 "resolution.particles",
@@ -228,7 +231,12 @@ impl Scene {
             finite("stream.velocity", &z.velocity)?;
             positive("stream.relaxation_time", z.relaxation_time)?;
             let d = &self.domain;
-            if !(z.x0.is_finite() && z.x1.is_finite() && d.min[0] <= z.x0 && z.x0 < z.x1 && z.x1 <= d.max[0]) {
+            if !(z.x0.is_finite()
+                && z.x1.is_finite()
+                && d.min[0] <= z.x0
+                && z.x0 < z.x1
+                && z.x1 <= d.max[0])
+            {
                 return Err(invalid(
                     "stream.x1",
                     format!(
@@ -294,7 +302,10 @@ impl Scene {
                 if targets.iter().any(|(t, n)| *t == v.target && *n == v.body) {
                     return Err(invalid(
                         field("target"),
-                        format!("{:?} of `{}` is driven by another variable already", v.target, b.name),
+                        format!(
+                            "{:?} of `{}` is driven by another variable already",
+                            v.target, b.name
+                        ),
                     ));
                 }
                 targets.push((v.target, v.body.clone()));

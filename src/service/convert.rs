@@ -113,6 +113,29 @@ pub fn field_chunks(time: Real, f: &FieldArrays, per_chunk: usize) -> Vec<proto:
     out
 }
 
+fn vec2(v: crate::math::Vector) -> proto::Vec2 {
+    proto::Vec2 { x: v.x, y: v.y }
+}
+
+/// A solid's state and loads as `BodyForces`.
+pub fn body_forces(r: &crate::session::BodyReport) -> proto::BodyForces {
+    let (s, l) = (&r.state, &r.loads);
+    proto::BodyForces {
+        name: r.name.clone(),
+        force: Some(vec2(l.force)),
+        pressure_force: Some(vec2(l.pressure_force)),
+        viscous_force: Some(vec2(l.viscous_force)),
+        torque: l.torque,
+        power: l.power,
+        position: Some(vec2(s.pos)),
+        angle: s.angle,
+        velocity: Some(vec2(s.vel)),
+        angular_velocity: s.omega,
+        pressure_torque: l.pressure_torque,
+        viscous_torque: l.viscous_torque,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -144,28 +167,5 @@ mod tests {
         }
         assert_eq!(next, n as u64);
         assert!(chunks.len() > 1);
-    }
-}
-
-fn vec2(v: crate::math::Vector) -> proto::Vec2 {
-    proto::Vec2 { x: v.x, y: v.y }
-}
-
-/// A solid's state and loads as `BodyForces`.
-pub fn body_forces(r: &crate::session::BodyReport) -> proto::BodyForces {
-    let (s, l) = (&r.state, &r.loads);
-    proto::BodyForces {
-        name: r.name.clone(),
-        force: Some(vec2(l.force)),
-        pressure_force: Some(vec2(l.pressure_force)),
-        viscous_force: Some(vec2(l.viscous_force)),
-        torque: l.torque,
-        power: l.power,
-        position: Some(vec2(s.pos)),
-        angle: s.angle,
-        velocity: Some(vec2(s.vel)),
-        angular_velocity: s.omega,
-        pressure_torque: l.pressure_torque,
-        viscous_torque: l.viscous_torque,
     }
 }

@@ -291,11 +291,7 @@ impl VariableTable {
                 tunable: d.tunable,
                 binding: match (d.target.body_dof(), &d.body) {
                     (Some(dof), Some(name)) => Binding::BodyInput {
-                        solid: scene
-                            .body
-                            .iter()
-                            .position(|b| &b.name == name)
-                            .unwrap_or(0) as u16,
+                        solid: scene.body.iter().position(|b| &b.name == name).unwrap_or(0) as u16,
                         dof: dof as u8,
                     },
                     _ => Binding::Declared(d.target),

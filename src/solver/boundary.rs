@@ -295,7 +295,11 @@ impl Boundary {
                 }
                 let (prev, flips) = &mut s.watch[k];
                 let growing = a * *prev < 0.0 && a.abs() > ADDED_MASS_GROWTH * prev.abs();
-                *flips = if growing && a.abs() > floor { *flips + 1 } else { 0 };
+                *flips = if growing && a.abs() > floor {
+                    *flips + 1
+                } else {
+                    0
+                };
                 *prev = a;
                 if *flips >= ADDED_MASS_FLIPS {
                     return Some((b, k, a));

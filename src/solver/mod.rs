@@ -243,7 +243,14 @@ impl Workspace {
     /// Sizes the buffers for `n` fluid particles followed by `ghosts` ghosts of mass `ghost_mass`
     /// and density ρ0 (their entries of λ stay 1 and of the surface flags false: ghosts are
     /// neighbours only).
-    fn resize(&mut self, n: usize, ghosts: usize, free_surface: bool, rho0: Real, ghost_mass: Real) {
+    fn resize(
+        &mut self,
+        n: usize,
+        ghosts: usize,
+        free_surface: bool,
+        rho0: Real,
+        ghost_mass: Real,
+    ) {
         let total = n + ghosts;
         self.pressure.resize(total, 0.0);
         self.volume.resize(total, 0.0);
@@ -478,11 +485,7 @@ impl Solver {
     /// Sets the rate of an input DOF (x, y or θ: `dof` 0, 1, 2) of solid k, held from the next step on.
     /// Ignored for a DOF that is not an input.
     pub fn set_body_input(&mut self, k: usize, dof: usize, rate: Real) {
-        if let Some(s) = self
-            .boundary
-            .as_mut()
-            .and_then(|b| b.solids.get_mut(k))
-        {
+        if let Some(s) = self.boundary.as_mut().and_then(|b| b.solids.get_mut(k)) {
             if dof < 3 && matches!(s.body.dofs[dof], crate::body::Dof::Input) {
                 s.input_rate[dof] = rate;
                 // The rate is the DOF's velocity from now on (the ghosts' u_j at the next stage).

@@ -87,49 +87,51 @@ pub fn ghost_pressure<M: Metric>(
         .zip(out.active.par_iter_mut())
         .enumerate()
         .with_min_len(256)
-        .map(|(g, ((((p_out, rho_out), (v_out, m_out)), visc_out), on))| {
-            let j = nf + g;
-            let rj = input.pos[j];
-            let rel = input.acc[g] - body_force;
-            let no_slip = input.no_slip[g];
-            let (mut num, mut den, mut u_sum) = (0.0, 0.0, Vector::zeros());
-            let mut pairs = 0u64;
-            for &i in list.of(j) {
-                let i = i as usize;
-                if i >= nf {
-                    break;
-                }
-                let r_ij = metric.delta(input.pos[i], rj);
-                let r2 = r_ij.norm_squared();
-                if r2 < support2 {
-                    pairs += 1;
-                    let w = kernel.value(r2.sqrt());
-                    num += (input.pressure[i] + input.rho[i] * rel.dot(&r_ij)) * w;
-                    den += w;
-                    if no_slip {
-                        u_sum += input.vel[i] * w;
+        .map(
+            |(g, ((((p_out, rho_out), (v_out, m_out)), visc_out), on))| {
+                let j = nf + g;
+                let rj = input.pos[j];
+                let rel = input.acc[g] - body_force;
+                let no_slip = input.no_slip[g];
+                let (mut num, mut den, mut u_sum) = (0.0, 0.0, Vector::zeros());
+                let mut pairs = 0u64;
+                for &i in list.of(j) {
+                    let i = i as usize;
+                    if i >= nf {
+                        break;
+                    }
+                    let r_ij = metric.delta(input.pos[i], rj);
+                    let r2 = r_ij.norm_squared();
+                    if r2 < support2 {
+                        pairs += 1;
+                        let w = kernel.value(r2.sqrt());
+                        num += (input.pressure[i] + input.rho[i] * rel.dot(&r_ij)) * w;
+                        den += w;
+                        if no_slip {
+                            u_sum += input.vel[i] * w;
+                        }
                     }
                 }
-            }
-            *on = den > 0.0;
-            let p = if *on {
-                (num / den).max(pressure_floor)
-            } else {
-                fluid.background_pressure
-            };
-            let rho = eos::density(fluid, p);
-            *p_out = p;
-            *rho_out = rho;
-            *v_out = ghost_volume;
-            *m_out = rho * ghost_volume;
-            let u_j = input.vel[j];
-            *visc_out = if no_slip && *on {
-                u_j * 2.0 - u_sum / den
-            } else {
-                u_j
-            };
-            (usize::from(*on), pairs)
-        })
+                *on = den > 0.0;
+                let p = if *on {
+                    (num / den).max(pressure_floor)
+                } else {
+                    fluid.background_pressure
+                };
+                let rho = eos::density(fluid, p);
+                *p_out = p;
+                *rho_out = rho;
+                *v_out = ghost_volume;
+                *m_out = rho * ghost_volume;
+                let u_j = input.vel[j];
+                *visc_out = if no_slip && *on {
+                    u_j * 2.0 - u_sum / den
+                } else {
+                    u_j
+                };
+                (usize::from(*on), pairs)
+            },
+        )
         .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
 }
 
@@ -315,10 +317,17 @@ mod tests {
         let o = run(dx, &pos, nf, &vel, &pressure, Vector::zeros(), f, false);
         // The fourth row lies 2h from the first fluid row: W = 0 there, so it is inactive.
         assert_eq!(o.active, 36);
-        for (q, (pj, _)) in pos[nf..].iter().zip(o.p.iter().zip(&o.on)).filter(|(_, (_, &a))| a) {
+        for (q, (pj, _)) in pos[nf..]
+            .iter()
+            .zip(o.p.iter().zip(&o.on))
+            .filter(|(_, (_, &a))| a)
+        {
             assert!(q.y > -3.0 * dx, "{q:?}");
             let exact = rho * g * (depth - q.y);
-            assert!((pj - exact).abs() < 1e-9 * exact, "{pj} vs {exact} at {q:?}");
+            assert!(
+                (pj - exact).abs() < 1e-9 * exact,
+                "{pj} vs {exact} at {q:?}"
+            );
         }
         // An accelerating wall adds ρ a·r_ij: a wall accelerating upward at g doubles the gradient.
         let o2 = run(dx, &pos, nf, &vel, &pressure, Vector::new(0.0, g), f, false);
@@ -335,11 +344,29 @@ mod tests {
         let mut vel = vec![Vector::new(1.0, 0.0); nf];
         vel.resize(pos.len(), Vector::zeros());
         let p = vec![0.0; nf];
-        let o = run(dx, &pos, nf, &vel, &p, Vector::zeros(), Vector::zeros(), true);
+        let o = run(
+            dx,
+            &pos,
+            nf,
+            &vel,
+            &p,
+            Vector::zeros(),
+            Vector::zeros(),
+            true,
+        );
         for (u, _) in o.visc.iter().zip(&o.on).filter(|(_, &a)| a) {
             assert!((u - Vector::new(-1.0, 0.0)).norm() < 1e-12, "{u}");
         }
-        let o = run(dx, &pos, nf, &vel, &p, Vector::zeros(), Vector::zeros(), false);
+        let o = run(
+            dx,
+            &pos,
+            nf,
+            &vel,
+            &p,
+            Vector::zeros(),
+            Vector::zeros(),
+            false,
+        );
         assert!(o.visc.iter().all(|u| *u == Vector::zeros()));
     }
 
@@ -351,7 +378,16 @@ mod tests {
         pos.push(Vector::new(0.15, -0.05));
         let vel = vec![Vector::zeros(); pos.len()];
         let p = vec![1.0; nf];
-        let o = run(dx, &pos, nf, &vel, &p, Vector::zeros(), Vector::zeros(), false);
+        let o = run(
+            dx,
+            &pos,
+            nf,
+            &vel,
+            &p,
+            Vector::zeros(),
+            Vector::zeros(),
+            false,
+        );
         assert_eq!(o.active, 1);
         assert_eq!((o.on[0], o.p[0]), (false, 0.0));
         assert!(o.on[1] && (o.p[1] - 1.0).abs() < 1e-12);
