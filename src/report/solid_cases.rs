@@ -83,11 +83,20 @@ pub fn velocity_probe(scene: &Scene, solver: &Solver, x: Vector) -> Vector {
     }
 }
 
-fn walls_of(scene: &Scene) -> Option<Walls> {
-    scene.body.iter().find_map(|b| match b.placed() {
-        Placed::Walls(w) => Some(w),
-        _ => None,
-    })
+/// The scene's first wall enclosure (every solid case has one; a unit box otherwise).
+fn walls_of(scene: &Scene) -> Walls {
+    scene
+        .body
+        .iter()
+        .find_map(|b| match b.placed() {
+            Placed::Walls(w) => Some(w),
+            _ => None,
+        })
+        .unwrap_or(Walls {
+            min: Vector::zeros(),
+            max: Vector::new(1.0, 1.0),
+            sides: [true; 4],
+        })
 }
 
 fn gravity(scene: &Scene) -> Real {
@@ -117,11 +126,7 @@ pub fn hydrostatic(
     let end = scene.time.end;
     let g = gravity(scene);
     let depth = fluid_top(scene);
-    let w = walls_of(scene).unwrap_or(Walls {
-        min: Vector::zeros(),
-        max: Vector::new(1.0, 1.0),
-        sides: [true; 4],
-    });
+    let w = walls_of(scene);
     let width = w.max.x - w.min.x;
     let probes: Vec<Vector> = (0..11)
         .map(|k| Vector::new(w.min.x + width * (0.25 + 0.05 * k as Real), w.min.y))
@@ -251,11 +256,7 @@ pub fn cavity(
         .iter()
         .map(|b| b.surface_velocity[0])
         .fold(0.0, |a: Real, b| if b.abs() > a.abs() { b } else { a });
-    let w = walls_of(scene).unwrap_or(Walls {
-        min: Vector::zeros(),
-        max: Vector::new(1.0, 1.0),
-        sides: [true; 4],
-    });
+    let w = walls_of(scene);
     let side = w.max.x - w.min.x;
     let re = lid.abs() * side / scene.fluid.viscosity;
     let points = ghia(re);
@@ -321,11 +322,7 @@ pub fn floating_body(
         _ => (1.0, 1.0),
     };
     let exact = decl.density.unwrap_or(0.0) / scene.fluid.density * height;
-    let w = walls_of(scene).unwrap_or(Walls {
-        min: Vector::zeros(),
-        max: Vector::new(1.0, 1.0),
-        sides: [true; 4],
-    });
+    let w = walls_of(scene);
     let dx = scene.dx();
     let reach = 4.0 * dx;
     let samples = 100;

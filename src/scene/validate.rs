@@ -299,39 +299,24 @@ impl Scene {
                         ),
                     ));
                 }
-                if targets.iter().any(|(t, n)| *t == v.target && *n == v.body) {
-                    return Err(invalid(
-                        field("target"),
-                        format!(
-                            "{:?} of `{}` is driven by another variable already",
-                            v.target, b.name
-                        ),
-                    ));
-                }
-                targets.push((v.target, v.body.clone()));
-                if v.causality != v.target.causality() {
-                    return Err(invalid(field("causality"), "a body velocity is an input"));
-                }
-                let (lo, hi) = v.range();
-                let value = v.start.unwrap_or(0.0);
-                if !(lo <= value && value <= hi) {
-                    return Err(invalid(
-                        field("start"),
-                        format!("start value {value} is outside [{lo}, {hi}]"),
-                    ));
-                }
-                continue;
-            }
-            if v.body.is_some() {
+            } else if v.body.is_some() {
                 return Err(invalid(field("body"), "applies to body targets only"));
             }
-            if targets.iter().any(|(t, _)| *t == v.target) {
+            // A body target is one per body; any other target one per scene.
+            let key = (v.target, v.body.clone());
+            if targets.contains(&key) {
                 return Err(invalid(
                     field("target"),
-                    format!("{:?} is driven by another variable already", v.target),
+                    match &v.body {
+                        Some(b) => format!(
+                            "{:?} of `{b}` is driven by another variable already",
+                            v.target
+                        ),
+                        None => format!("{:?} is driven by another variable already", v.target),
+                    },
                 ));
             }
-            targets.push((v.target, None));
+            targets.push(key);
             if v.causality != v.target.causality() {
                 return Err(invalid(
                     field("causality"),

@@ -642,8 +642,10 @@ impl Simulation {
                     EngineOutput::MaxSpeed => d.max_speed,
                     EngineOutput::MaxDensityDeviation => d.max_density_deviation,
                     EngineOutput::Body { solid, quantity } => self
-                        .body_report(solid as usize)
-                        .map_or(Real::NAN, |r| r.value(quantity)),
+                        .solver
+                        .boundary()
+                        .and_then(|b| b.solids.get(solid as usize))
+                        .map_or(Real::NAN, |s| body_value(&s.state, &s.loads, quantity)),
                 };
             }
         }
@@ -682,25 +684,29 @@ pub struct BodyReport {
 impl BodyReport {
     /// The value of one output quantity.
     pub fn value(&self, q: BodyQuantity) -> Real {
-        let (s, l) = (&self.state, &self.loads);
-        match q {
-            BodyQuantity::X => s.pos.x,
-            BodyQuantity::Y => s.pos.y,
-            BodyQuantity::Angle => s.angle,
-            BodyQuantity::Vx => s.vel.x,
-            BodyQuantity::Vy => s.vel.y,
-            BodyQuantity::Omega => s.omega,
-            BodyQuantity::Fx => l.force.x,
-            BodyQuantity::Fy => l.force.y,
-            BodyQuantity::Torque => l.torque,
-            BodyQuantity::Power => l.power,
-            BodyQuantity::FxPressure => l.pressure_force.x,
-            BodyQuantity::FyPressure => l.pressure_force.y,
-            BodyQuantity::FxViscous => l.viscous_force.x,
-            BodyQuantity::FyViscous => l.viscous_force.y,
-            BodyQuantity::TorquePressure => l.pressure_torque,
-            BodyQuantity::TorqueViscous => l.viscous_torque,
-        }
+        body_value(&self.state, &self.loads, q)
+    }
+}
+
+/// The value of one body output quantity from a solid's state and loads.
+fn body_value(s: &crate::body::BodyState, l: &crate::body::BodyLoads, q: BodyQuantity) -> Real {
+    match q {
+        BodyQuantity::X => s.pos.x,
+        BodyQuantity::Y => s.pos.y,
+        BodyQuantity::Angle => s.angle,
+        BodyQuantity::Vx => s.vel.x,
+        BodyQuantity::Vy => s.vel.y,
+        BodyQuantity::Omega => s.omega,
+        BodyQuantity::Fx => l.force.x,
+        BodyQuantity::Fy => l.force.y,
+        BodyQuantity::Torque => l.torque,
+        BodyQuantity::Power => l.power,
+        BodyQuantity::FxPressure => l.pressure_force.x,
+        BodyQuantity::FyPressure => l.pressure_force.y,
+        BodyQuantity::FxViscous => l.viscous_force.x,
+        BodyQuantity::FyViscous => l.viscous_force.y,
+        BodyQuantity::TorquePressure => l.pressure_torque,
+        BodyQuantity::TorqueViscous => l.viscous_torque,
     }
 }
 

@@ -10,7 +10,7 @@ use std::ops::Range;
 use rayon::prelude::*;
 
 use crate::body::rigid::cross;
-use crate::body::{BodyLoads, BodyState, Dof, RigidBody, SolidSetup, WallCondition};
+use crate::body::{BodyLoads, BodyState, RigidBody, SolidSetup, WallCondition};
 use crate::math::{Real, Vector};
 use crate::sph::ghosts::GhostLoad;
 
@@ -339,10 +339,5 @@ impl Boundary {
                 .apply_kinematic_dofs(&mut s.state, &s0, t, t, s.input_rate);
         }
         self.place();
-    }
-
-    /// Whether solid k's DOF d is an input.
-    pub fn is_input(&self, k: usize, d: usize) -> bool {
-        matches!(self.solids[k].body.dofs[d], Dof::Input)
     }
 }

@@ -117,7 +117,10 @@ pub enum StepError {
     /// fluid–solid coupling is unstable for this light a solid (spec §9), or its state went
     /// non-finite.
     #[error(
-        "step {step} at t = {time:.6e}: solid `{body}`: {dof} acceleration {value:.6e} alternated in sign and grew          for {flips} steps in a row (added-mass instability: the solid is too light for explicit coupling;          raise its density, or lower the step); the step was undone and the state is that of t = {time:.6e}",
+        "step {step} at t = {time:.6e}: solid `{body}`: {dof} acceleration {value:.6e} alternated in sign \
+         and grew for {flips} steps in a row (added-mass instability: the solid is too light for explicit \
+         coupling; raise its density, or lower the step); the step was undone and the state is that of \
+         t = {time:.6e}",
         flips = boundary::ADDED_MASS_FLIPS
     )]
     AddedMass {
@@ -176,7 +179,7 @@ pub struct SolverStats {
 /// included: the force limit and the leapfrog read them), the clock, and the reorder counter.
 /// Neighbour lists are not part of it: their canonical order makes results independent of when they
 /// are rebuilt.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct SolverState {
     /// The particles.
     pub particles: ParticleSet,
@@ -297,8 +300,6 @@ pub struct Solver {
     last_dt: Real,
     /// The solids and their ghosts, if any.
     boundary: Option<Boundary>,
-    /// m_j = ρ0 Δx² of a ghost.
-    ghost_mass: Real,
 }
 
 impl Solver {
@@ -343,16 +344,6 @@ impl Solver {
             max: d.max,
             closed: [!d.periodic[0], !d.periodic[1]],
         };
-        let ghost_mass = fluid.rho0 * fluid.dx * fluid.dx;
-        let ghosts = boundary.as_ref().map_or(0, Boundary::len);
-        let mut work = Workspace::default();
-        work.resize(
-            particles.len(),
-            ghosts,
-            config.pipeline.free_surface,
-            fluid.rho0,
-            ghost_mass,
-        );
         let mut s = Self {
             config,
             kernel,
@@ -362,14 +353,14 @@ impl Solver {
             time: 0.0,
             steps: 0,
             list,
-            work,
+            work: Workspace::default(),
             stats: SolverStats::default(),
             since_reorder: 0,
             step_overflow: None,
             last_dt: 0.0,
             boundary,
-            ghost_mass,
         };
+        s.size_workspace();
         if let Some(b) = &mut s.boundary {
             b.set_kinematics(0.0);
         }
@@ -451,22 +442,23 @@ impl Solver {
 
     /// A copy of the state, for [`Self::restore`] (in-memory save points, rollbacks, checkpoints).
     pub fn state(&self) -> SolverState {
-        SolverState {
-            particles: self.particles.clone(),
-            time: self.time,
-            steps: self.steps,
-            since_reorder: self.since_reorder,
-            bodies: self
-                .boundary
-                .as_ref()
-                .map(|b| b.states().collect())
-                .unwrap_or_default(),
-            loads: self
-                .boundary
-                .as_ref()
-                .map(|b| b.solids.iter().map(|s| s.loads).collect())
-                .unwrap_or_default(),
-        }
+        let mut out = SolverState::default();
+        self.save_into(&mut out);
+        out
+    }
+
+    /// Sizes the scratch buffers for the particles and ghosts: a ghost's entries start at ρ0 and
+    /// m = ρ0 Δx² (the ghost pass overwrites them at every stage).
+    fn size_workspace(&mut self) {
+        let f = &self.config.fluid;
+        let ghosts = self.boundary.as_ref().map_or(0, Boundary::len);
+        self.work.resize(
+            self.particles.len(),
+            ghosts,
+            self.config.pipeline.free_surface,
+            f.rho0,
+            f.rho0 * f.dx * f.dx,
+        );
     }
 
     /// The solids and their ghosts (`None` in a scene without solids).
@@ -489,10 +481,8 @@ impl Solver {
             if dof < 3 && matches!(s.body.dofs[dof], crate::body::Dof::Input) {
                 s.input_rate[dof] = rate;
                 // The rate is the DOF's velocity from now on (the ghosts' u_j at the next stage).
-                let mut st = s.state;
-                let (q, _, _) = st.dof(dof);
-                st.set_dof(dof, (q, rate, 0.0));
-                s.state = st;
+                let (q, _, _) = s.state.dof(dof);
+                s.state.set_dof(dof, (q, rate, 0.0));
             }
         }
     }
@@ -527,14 +517,7 @@ impl Solver {
         self.time = state.time;
         self.steps = state.steps;
         self.since_reorder = state.since_reorder;
-        let ghosts = self.boundary.as_ref().map_or(0, Boundary::len);
-        self.work.resize(
-            n,
-            ghosts,
-            self.config.pipeline.free_surface,
-            self.config.fluid.rho0,
-            self.ghost_mass,
-        );
+        self.size_workspace();
         if let Some(b) = &mut self.boundary {
             b.set_states(&state.bodies);
             for (s, l) in b.solids.iter_mut().zip(&state.loads) {
@@ -792,13 +775,11 @@ impl Solver {
             stats.ghost_pairs += ghost_pairs;
             lap(&mut stats.ghost_seconds);
         }
-        let (pos, vel, rho, mass): (&[Vector], &[Vector], &[Real], &[Real]) = if boundary.is_some()
-        {
-            (&work.all_pos, &work.all_vel, &work.all_rho, &work.all_mass)
+        let (pos, vel, rho): (&[Vector], &[Vector], &[Real]) = if boundary.is_some() {
+            (&work.all_pos, &work.all_vel, &work.all_rho)
         } else {
-            (&p.pos, &p.vel, &p.rho, &p.mass)
+            (&p.pos, &p.vel, &p.rho)
         };
-        let _ = mass;
         if pipe.renormalisation {
             pairs += renormalise_first(
                 nf,
@@ -881,7 +862,6 @@ impl Solver {
                         n_fluid: nf,
                     },
                     &work.volume,
-                    &work.pressure,
                     &b.visc_vel,
                     &mut b.loads,
                 );

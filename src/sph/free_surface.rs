@@ -118,7 +118,7 @@ pub fn detect<M: Metric>(
     } = input;
     // Entries from `n` on are ghosts: neighbours only, never free surface (spec §6).
     let n_fluid = out.n_fluid;
-    let n = out.surface.len().min(lambda.len()).min(n_fluid);
+    let n = n_fluid;
     out.surface[..n]
         .par_iter_mut()
         .enumerate()

@@ -23,7 +23,8 @@ pub struct GhostInputs<'a> {
     pub vel: &'a [Vector],
     /// Fluid densities ρ_i (the first `n_fluid` entries are read).
     pub rho: &'a [Real],
-    /// Fluid pressures p_i (the first `n_fluid` entries are read).
+    /// Pressures: the fluid's p_i for `ghost_pressure` (which reads the first `n_fluid`), fluid
+    /// then ghosts for `ghost_loads`.
     pub pressure: &'a [Real],
     /// Ghost accelerations a_j, one per ghost.
     pub acc: &'a [Vector],
@@ -151,7 +152,8 @@ pub struct GhostLoad {
 ///
 /// with π^visc from u_j^visc on no-slip solids and no viscous part on free-slip ones, and
 /// p_i + p_j bounded below by `pair_floor` exactly as the fluid loop bounds it. `volume` and
-/// `pressure` are the combined arrays; `visc_vel` has one entry per ghost. Returns the pairs visited.
+/// `input.pressure` are the combined arrays; `visc_vel` has one entry per ghost. Returns the pairs
+/// visited.
 #[allow(clippy::too_many_arguments)]
 pub fn ghost_loads<M: Metric>(
     fluid: &FluidParams,
@@ -162,7 +164,6 @@ pub fn ghost_loads<M: Metric>(
     pair_floor: Real,
     input: GhostInputs<'_>,
     volume: &[Real],
-    all_pressure: &[Real],
     visc_vel: &[Vector],
     out: &mut [GhostLoad],
 ) -> u64 {
@@ -170,6 +171,7 @@ pub fn ghost_loads<M: Metric>(
     let eps_h2 = VISCOUS_EPS * kernel.h * kernel.h;
     let visc_coeff = VISCOUS_K * fluid.rho0 * fluid.nu;
     let nf = input.n_fluid;
+    let all_pressure = input.pressure;
     out.par_iter_mut()
         .enumerate()
         .with_min_len(256)
@@ -336,6 +338,27 @@ mod tests {
         }
     }
 
+    /// `run` for a wall at rest without body force.
+    fn at_rest(
+        dx: Real,
+        pos: &[Vector],
+        nf: usize,
+        vel: &[Vector],
+        p: &[Real],
+        no_slip: bool,
+    ) -> Out {
+        run(
+            dx,
+            pos,
+            nf,
+            vel,
+            p,
+            Vector::zeros(),
+            Vector::zeros(),
+            no_slip,
+        )
+    }
+
     #[test]
     fn no_slip_ghosts_mirror_the_fluid_velocity() {
         // A uniform stream U over a wall at rest: ũ_j = U, so u_j^visc = −U; free-slip keeps u_j = 0.
@@ -344,29 +367,11 @@ mod tests {
         let mut vel = vec![Vector::new(1.0, 0.0); nf];
         vel.resize(pos.len(), Vector::zeros());
         let p = vec![0.0; nf];
-        let o = run(
-            dx,
-            &pos,
-            nf,
-            &vel,
-            &p,
-            Vector::zeros(),
-            Vector::zeros(),
-            true,
-        );
+        let o = at_rest(dx, &pos, nf, &vel, &p, true);
         for (u, _) in o.visc.iter().zip(&o.on).filter(|(_, &a)| a) {
             assert!((u - Vector::new(-1.0, 0.0)).norm() < 1e-12, "{u}");
         }
-        let o = run(
-            dx,
-            &pos,
-            nf,
-            &vel,
-            &p,
-            Vector::zeros(),
-            Vector::zeros(),
-            false,
-        );
+        let o = at_rest(dx, &pos, nf, &vel, &p, false);
         assert!(o.visc.iter().all(|u| *u == Vector::zeros()));
     }
 
@@ -378,16 +383,7 @@ mod tests {
         pos.push(Vector::new(0.15, -0.05));
         let vel = vec![Vector::zeros(); pos.len()];
         let p = vec![1.0; nf];
-        let o = run(
-            dx,
-            &pos,
-            nf,
-            &vel,
-            &p,
-            Vector::zeros(),
-            Vector::zeros(),
-            false,
-        );
+        let o = at_rest(dx, &pos, nf, &vel, &p, false);
         assert_eq!(o.active, 1);
         assert_eq!((o.on[0], o.p[0]), (false, 0.0));
         assert!(o.on[1] && (o.p[1] - 1.0).abs() < 1e-12);
