@@ -351,6 +351,18 @@ fn print_report(r: &ValidationReport) {
         r.pair_interactions_per_second_per_core, r.particle_steps_per_second
     );
     println!("  passes: {}", r.passes.join(", "));
+    let split: Vec<String> = r
+        .pass_seconds
+        .iter()
+        .map(|(k, v)| format!("{k} {v:.2} s"))
+        .collect();
+    println!("  time per pass: {}", split.join(", "));
+    if r.passes.iter().any(|p| p == "ghost_pressure") {
+        println!(
+            "  solid passes: {:.1} % of the pass time",
+            100.0 * r.solid_pass_fraction
+        );
+    }
 }
 
 fn main() -> Result<()> {

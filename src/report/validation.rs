@@ -98,6 +98,13 @@ pub struct ValidationReport {
     pub rhs_evaluations: u64,
     /// Shifts clipped by the safeguard, as a fraction of all shifts.
     pub shift_limit_hit_fraction: Real,
+    /// Wall seconds per pass group: `neighbour_search`, `equation_of_state`, `solids` (ghost
+    /// kinematics and combined arrays, ghost pressure, body forces and dynamics), `renormalisation`,
+    /// `free_surface_detection`, `rates` (continuity and momentum), `particle_shifting`, and `rest`
+    /// (stage updates, guards, reordering, sampling).
+    pub pass_seconds: BTreeMap<String, Real>,
+    /// The solid passes' share of the step cost: `solids` over everything but `rest`.
+    pub solid_pass_fraction: Real,
 }
 
 /// Errors of a validation run.
@@ -185,7 +192,30 @@ pub fn run_case(
         particle_steps_per_second: (n as Real * solver.steps() as Real) / wall,
         rhs_evaluations: stats.rhs_evaluations,
         shift_limit_hit_fraction: stats.shift_limit_hits as Real / (stats.shifts.max(1)) as Real,
+        pass_seconds: pass_seconds(&stats, wall),
+        solid_pass_fraction: {
+            let passes = stats.rhs_seconds + stats.neighbour_seconds + stats.shift_seconds;
+            stats.ghost_seconds / passes.max(1e-12)
+        },
     })
+}
+
+/// The split of the run's wall time per pass group (see [`ValidationReport::pass_seconds`]).
+fn pass_seconds(s: &crate::solver::SolverStats, wall: Real) -> BTreeMap<String, Real> {
+    let measured = s.rhs_seconds + s.neighbour_seconds + s.shift_seconds;
+    [
+        ("neighbour_search", s.neighbour_seconds),
+        ("equation_of_state", s.eos_seconds),
+        ("solids", s.ghost_seconds),
+        ("renormalisation", s.renormalisation_seconds),
+        ("free_surface_detection", s.free_surface_seconds),
+        ("rates", s.rates_seconds),
+        ("particle_shifting", s.shift_seconds),
+        ("rest", (wall - measured).max(0.0)),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect()
 }
 
 /// Taylor–Green at time t: speed, L1 velocity and kinetic-energy errors against the exact decay.

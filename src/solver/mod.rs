@@ -677,7 +677,10 @@ impl Solver {
         w.all_vel[nf..].copy_from_slice(&b.vel);
         w.all_rho[..nf].copy_from_slice(&p.rho);
         w.all_mass[..nf].copy_from_slice(&p.mass);
-        self.stats.ghost_seconds += t.elapsed().as_secs_f64();
+        // Part of the right-hand side's cost, and of the solids' share of it.
+        let spent = t.elapsed().as_secs_f64();
+        self.stats.ghost_seconds += spent;
+        self.stats.rhs_seconds += spent;
     }
 
     fn ensure_list<M: Metric>(&mut self, metric: &M) {
