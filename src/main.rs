@@ -302,12 +302,16 @@ fn run(
         "  wall time       {wall:.2} s ({:.3e} particle-steps/s)",
         solver.particles().len() as f64 * solver.steps() as f64 / wall
     );
-    println!(
-        "  kinetic energy  {:.6e} (initial {:.6e}, ratio {:.6})",
-        d.kinetic_energy,
-        d0.kinetic_energy,
-        d.kinetic_energy / d0.kinetic_energy.max(f64::MIN_POSITIVE)
-    );
+    if d0.kinetic_energy > 0.0 {
+        println!(
+            "  kinetic energy  {:.6e} (initial {:.6e}, ratio {:.6})",
+            d.kinetic_energy,
+            d0.kinetic_energy,
+            d.kinetic_energy / d0.kinetic_energy
+        );
+    } else {
+        println!("  kinetic energy  {:.6e} (from rest)", d.kinetic_energy);
+    }
     println!(
         "  max speed       {:.6e} (Ma = {:.4})",
         d.max_speed,

@@ -6,9 +6,11 @@
 
 pub mod rigid;
 pub mod shape;
+pub mod undulation;
 
 pub use rigid::{BodyLoads, BodyState, Dof, Motion, RigidBody, WallCondition};
 pub use shape::{Shape, Walls};
+pub use undulation::{Undulation, UndulationInput, UndulationState};
 
 use crate::math::Vector;
 

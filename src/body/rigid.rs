@@ -153,6 +153,8 @@ pub struct RigidBody {
     pub surface_velocity: Vector,
     /// The state at t = 0.
     pub initial: BodyState,
+    /// A deforming (undulating) body's constants (spec §10); `None` for a rigid solid.
+    pub undulation: Option<crate::body::Undulation>,
 }
 
 impl RigidBody {

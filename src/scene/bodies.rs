@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{Scene, SceneError};
 use crate::body::BodyState;
-use crate::body::{Dof, Motion, RigidBody, Shape, SolidSetup, WallCondition, Walls};
+use crate::body::{Dof, Motion, RigidBody, Shape, SolidSetup, Undulation, WallCondition, Walls};
 use crate::math::{Real, Vector};
 
 /// Points per side of a NACA outline (cosine-spaced): fine enough that the polygon's distance error
@@ -44,6 +44,140 @@ pub struct BodyDecl {
     /// How each DOF moves (all fixed by default).
     #[serde(default)]
     pub motion: MotionDecl,
+    /// `[body.undulation]`: the NACA body swims by undulating (spec §10).
+    #[serde(default)]
+    pub undulation: Option<UndulationDecl>,
+}
+
+/// `[body.undulation]`: the travelling wave of a fish-like NACA body (spec §10) and the bounds of
+/// the co-simulation inputs `<body>.amplitude`, `.frequency`, `.wavelength`, `.bias`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UndulationDecl {
+    /// h_max / L at t = 0.
+    pub amplitude: Real,
+    /// f = 1/T (Hz) at t = 0.
+    pub frequency: Real,
+    /// λ / L at t = 0.
+    pub wavelength: Real,
+    /// Midline curvature offset κ L at t = 0 (turning).
+    #[serde(default)]
+    pub bias: Real,
+    /// Start-up time t0 of a2(t) (default: one period, 1/frequency; 0 for none).
+    pub startup_time: Option<Real>,
+    /// Ramp time of an input change (default: a quarter period, 0.25/frequency).
+    pub ramp_time: Option<Real>,
+    /// Accepted range of `amplitude` (default [0, 0.12]).
+    #[serde(default = "default_amplitude_range")]
+    pub amplitude_range: [Real; 2],
+    /// Accepted range of `frequency` (default [0, 3 frequency]).
+    pub frequency_range: Option<[Real; 2]>,
+    /// Accepted range of `wavelength` (default [0.8, 2]).
+    #[serde(default = "default_wavelength_range")]
+    pub wavelength_range: [Real; 2],
+    /// Accepted range of `bias` (default [−0.5, 0.5]).
+    #[serde(default = "default_bias_range")]
+    pub bias_range: [Real; 2],
+}
+
+fn default_amplitude_range() -> [Real; 2] {
+    [0.0, 0.12]
+}
+
+fn default_wavelength_range() -> [Real; 2] {
+    [0.8, 2.0]
+}
+
+fn default_bias_range() -> [Real; 2] {
+    [-0.5, 0.5]
+}
+
+impl UndulationDecl {
+    /// The accepted range of each input (amplitude, frequency, wavelength, bias).
+    pub fn bounds(&self) -> [(Real, Real); 4] {
+        let f = self.frequency_range.unwrap_or([0.0, 3.0 * self.frequency]);
+        [
+            (self.amplitude_range[0], self.amplitude_range[1]),
+            (f[0], f[1]),
+            (self.wavelength_range[0], self.wavelength_range[1]),
+            (self.bias_range[0], self.bias_range[1]),
+        ]
+    }
+
+    /// The inputs at t = 0.
+    pub fn initial(&self) -> [Real; 4] {
+        [self.amplitude, self.frequency, self.wavelength, self.bias]
+    }
+
+    /// The solver's constants for a body of `length` whose head is at `head` from its centre of
+    /// mass (body frame).
+    pub fn undulation(&self, length: Real, head: Vector) -> Undulation {
+        let period = 1.0 / self.frequency.max(Real::MIN_POSITIVE);
+        Undulation {
+            length,
+            startup_time: self.startup_time.unwrap_or(period),
+            ramp_time: self.ramp_time.unwrap_or(0.25 * period),
+            initial: self.initial(),
+            bounds: self.bounds(),
+            head,
+        }
+    }
+
+    fn validate(&self, bad: &dyn Fn(&str, String) -> SceneError) -> Result<(), SceneError> {
+        let names = ["amplitude", "frequency", "wavelength", "bias"];
+        for (k, ((lo, hi), x)) in self.bounds().iter().zip(self.initial()).enumerate() {
+            let range = format!("undulation.{}_range", names[k]);
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return Err(bad(
+                    &range,
+                    format!("must be finite with min <= max (got [{lo}, {hi}])"),
+                ));
+            }
+            if !(x.is_finite() && *lo <= x && x <= *hi) {
+                return Err(bad(
+                    &format!("undulation.{}", names[k]),
+                    format!("{x} is outside {range} [{lo}, {hi}]"),
+                ));
+            }
+        }
+        let [amp, freq, wave, _] = self.bounds();
+        if amp.0 < 0.0 || freq.0 < 0.0 || wave.0 <= 0.0 {
+            return Err(bad(
+                "undulation",
+                "amplitude and frequency ranges must start at >= 0, the wavelength range at > 0"
+                    .into(),
+            ));
+        }
+        if self.frequency.is_nan() || self.frequency <= 0.0 {
+            return Err(bad(
+                "undulation.frequency",
+                format!(
+                    "must be > 0 at t = 0 (it sets the default start-up and ramp times; got {})",
+                    self.frequency
+                ),
+            ));
+        }
+        for (f, v) in [
+            ("startup_time", self.startup_time),
+            ("ramp_time", self.ramp_time),
+        ] {
+            if let Some(v) = v {
+                if !(v.is_finite() && v >= 0.0) {
+                    return Err(bad(
+                        &format!("undulation.{f}"),
+                        format!("must be finite and >= 0 (got {v})"),
+                    ));
+                }
+            }
+        }
+        if self.ramp_time == Some(0.0) {
+            return Err(bad(
+                "undulation.ramp_time",
+                "must be > 0: an input change would make the surface velocity jump".into(),
+            ));
+        }
+        Ok(())
+    }
 }
 
 fn default_wall() -> WallCondition {
@@ -271,6 +405,7 @@ impl BodyDecl {
     pub fn setup(&self, dx: Real, lattice_origin: Vector, depth: Real) -> SolidSetup {
         let placed = self.placed();
         let density = self.density.unwrap_or(Real::INFINITY);
+        let mut undulation = None;
         let (ghosts, centre, mass, inertia) = match &placed {
             Placed::Walls(w) => (
                 w.ghost_lattice(dx, lattice_origin, depth),
@@ -286,6 +421,9 @@ impl BodyDecl {
                 let (c, s) = (angle.cos(), angle.sin());
                 let cb = shape.centroid();
                 let centre = origin + Vector::new(c * cb.x - s * cb.y, s * cb.x + c * cb.y);
+                if let (Some(u), Shape::Naca { chord, .. }) = (&self.undulation, shape) {
+                    undulation = Some(u.undulation(*chord, -cb));
+                }
                 (
                     shape.ghost_lattice(dx, lattice_origin, *origin, *angle, depth),
                     centre,
@@ -310,6 +448,7 @@ impl BodyDecl {
                     acc: Vector::zeros(),
                     alpha: 0.0,
                 },
+                undulation,
             },
             ghosts,
         }
@@ -411,6 +550,12 @@ impl BodyDecl {
                     "walls cannot move: every DOF must be `fixed`".into(),
                 ));
             }
+        }
+        if let Some(u) = &self.undulation {
+            if !matches!(self.shape, ShapeDecl::Naca { .. }) {
+                return Err(bad("undulation", "only a `naca` shape can undulate".into()));
+            }
+            u.validate(&bad)?;
         }
         let free = dofs.iter().any(|(_, d)| *d == DofDecl::Free);
         match self.density {

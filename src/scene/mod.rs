@@ -462,6 +462,10 @@ pub const BUILTIN_SCENES: &[BuiltinScene] = &[
         name: "cylinder_re100",
         source: include_str!("../../cases/cylinder_re100.toml"),
     },
+    BuiltinScene {
+        name: "fish_control",
+        source: include_str!("../../cases/fish_control.toml"),
+    },
 ];
 
 /// The TOML source of a built-in scene.

@@ -274,6 +274,19 @@ impl Scene {
                     format!("`{}` is a built-in output", v.name),
                 ));
             }
+            if let Some(b) = self
+                .body
+                .iter()
+                .find(|b| v.name.starts_with(&format!("{}.", b.name)))
+            {
+                return Err(invalid(
+                    field("name"),
+                    format!(
+                        "`{}`: names `{}.*` belong to the body's own outputs and inputs",
+                        v.name, b.name
+                    ),
+                ));
+            }
             if self.variable[..k].iter().any(|o| o.name == v.name) {
                 return Err(invalid(
                     field("name"),

@@ -608,6 +608,9 @@ impl Simulation {
                 Binding::BodyInput { solid, dof } => {
                     self.solver.set_body_input(solid as usize, dof as usize, x)
                 }
+                Binding::Undulation { solid, input } => {
+                    self.solver.set_undulation_input(solid as usize, input, x)
+                }
                 Binding::Declared(_) | Binding::Output(_) => {}
             }
         }
@@ -641,11 +644,15 @@ impl Simulation {
                     EngineOutput::KineticEnergy => d.kinetic_energy,
                     EngineOutput::MaxSpeed => d.max_speed,
                     EngineOutput::MaxDensityDeviation => d.max_density_deviation,
-                    EngineOutput::Body { solid, quantity } => self
-                        .solver
-                        .boundary()
-                        .and_then(|b| b.solids.get(solid as usize))
-                        .map_or(Real::NAN, |s| body_value(&s.state, &s.loads, quantity)),
+                    EngineOutput::Body { solid, quantity } => {
+                        let swimming = self.solver.swimming(solid as usize);
+                        self.solver
+                            .boundary()
+                            .and_then(|b| b.solids.get(solid as usize))
+                            .map_or(Real::NAN, |s| {
+                                body_value(&s.state, &s.loads, swimming.as_ref(), quantity)
+                            })
+                    }
                 };
             }
         }
@@ -660,6 +667,7 @@ impl Simulation {
             name: s.body.name.clone(),
             state: s.state,
             loads: s.loads,
+            swimming: self.solver.swimming(k),
         })
     }
 
@@ -679,17 +687,25 @@ pub struct BodyReport {
     pub state: crate::body::BodyState,
     /// Force, torque and power at the last evaluation.
     pub loads: crate::body::BodyLoads,
+    /// An undulating body's thrust, phase, inputs and period averages.
+    pub swimming: Option<crate::solver::Swimming>,
 }
 
 impl BodyReport {
     /// The value of one output quantity.
     pub fn value(&self, q: BodyQuantity) -> Real {
-        body_value(&self.state, &self.loads, q)
+        body_value(&self.state, &self.loads, self.swimming.as_ref(), q)
     }
 }
 
 /// The value of one body output quantity from a solid's state and loads.
-fn body_value(s: &crate::body::BodyState, l: &crate::body::BodyLoads, q: BodyQuantity) -> Real {
+fn body_value(
+    s: &crate::body::BodyState,
+    l: &crate::body::BodyLoads,
+    swimming: Option<&crate::solver::Swimming>,
+    q: BodyQuantity,
+) -> Real {
+    let swim = |f: fn(&crate::solver::Swimming) -> Real| swimming.map_or(Real::NAN, f);
     match q {
         BodyQuantity::X => s.pos.x,
         BodyQuantity::Y => s.pos.y,
@@ -707,6 +723,12 @@ fn body_value(s: &crate::body::BodyState, l: &crate::body::BodyLoads, q: BodyQua
         BodyQuantity::FyViscous => l.viscous_force.y,
         BodyQuantity::TorquePressure => l.pressure_torque,
         BodyQuantity::TorqueViscous => l.viscous_torque,
+        BodyQuantity::Thrust => swim(|w| w.thrust),
+        BodyQuantity::Phase => swim(|w| w.phase),
+        BodyQuantity::FroudeEfficiency => swim(|w| w.propulsion.froude_efficiency),
+        BodyQuantity::MeanPressureThrust => swim(|w| w.propulsion.mean_thrust),
+        BodyQuantity::MeanPower => swim(|w| w.propulsion.mean_power),
+        BodyQuantity::MeanSpeed => swim(|w| w.propulsion.mean_speed),
     }
 }
 

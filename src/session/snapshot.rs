@@ -18,21 +18,29 @@
 //!              pos (2 f64), vel (2 f64), rho (f64), mass (f64), id (u32), acc (2 f64), drho (f64)
 //!   solids     u32 count (version 2), then per solid 19 f64: the state x, y, θ, V_x, V_y, ω,
 //!              a_x, a_y, α and the loads F_x, F_y, Fp_x, Fp_y, Fv_x, Fv_y, T, T_p, T_v, P
+//!   deforming  u32 count (version 3), then per undulating solid 31 f64: four input ramps
+//!              (amplitude, frequency, wavelength, bias: start, from, slope, to, duration each),
+//!              the phase φ0, the recoil angle θ_d and the propulsion sums (cycle, time, thrust,
+//!              speed, power, efficiency, mean thrust, mean speed, mean power)
 //! checksum     u64      FNV-1a 64 of every byte before it
 //! ```
 //! A string is a u32 byte length and UTF-8 bytes. FNV-1a changes its state bijectively with every
 //! byte, so any single corrupted byte changes the checksum.
 
-use crate::body::{BodyLoads, BodyState};
+use crate::body::undulation::Ramp;
+use crate::body::{BodyLoads, BodyState, UndulationState};
 use crate::math::{Real, Vector};
 use crate::scene::validate::MAX_PARTICLES;
 use crate::solver::SolverState;
+use crate::solver::{DeformationState, Propulsion};
 use crate::sph::particles::ParticleSet;
 
 /// First bytes of every exported state.
 pub const MAGIC: &[u8; 8] = b"SPHCOSIM";
-/// The version this build writes. It also reads version 1 (no solids).
-pub const FORMAT_VERSION: u32 = 2;
+/// The version this build writes. It also reads versions 1 (no solids) and 2 (no deforming solids).
+pub const FORMAT_VERSION: u32 = 3;
+/// f64 values per deforming solid.
+const DEFORMATION_VALUES: usize = 31;
 const MAX_STRING: usize = 16 << 20;
 
 /// What an exported state holds.
@@ -144,6 +152,10 @@ pub fn encode(state: &ExportedState) -> Vec<u8> {
             .into_iter(),
         );
     }
+    payload.extend_from_slice(&(solver.deformations.len() as u32).to_le_bytes());
+    for d in &solver.deformations {
+        put_f64s(&mut payload, deformation_values(d).into_iter());
+    }
 
     let mut out = Vec::with_capacity(payload.len() + 28);
     out.extend_from_slice(MAGIC);
@@ -223,7 +235,7 @@ pub fn decode(bytes: &[u8]) -> Result<ExportedState, SnapshotError> {
         at: MAGIC.len(),
     };
     let version = r.u32("the version")?;
-    if version != FORMAT_VERSION && version != 1 {
+    if !(1..=FORMAT_VERSION).contains(&version) {
         return Err(SnapshotError::Version { found: version });
     }
     let len = r.u64("the payload length")?;
@@ -308,6 +320,19 @@ pub fn decode(bytes: &[u8]) -> Result<ExportedState, SnapshotError> {
             });
         }
     }
+    let mut deformations = Vec::new();
+    if version >= 3 {
+        let nd = r.u32("the deforming solid count")? as usize;
+        if nd > bodies.len() || nd.saturating_mul(DEFORMATION_VALUES * 8) > body_end - r.at {
+            return Err(SnapshotError::Corrupt(format!(
+                "{nd} deforming solids do not fit the payload"
+            )));
+        }
+        for _ in 0..nd {
+            let v = r.f64s(DEFORMATION_VALUES, "a deforming solid")?;
+            deformations.push(deformation_from(&v));
+        }
+    }
     if r.at != body_end {
         return Err(SnapshotError::Corrupt(format!(
             "{} bytes left over after the particles",
@@ -325,8 +350,61 @@ pub fn decode(bytes: &[u8]) -> Result<ExportedState, SnapshotError> {
             since_reorder,
             bodies,
             loads,
+            deformations,
         },
     })
+}
+
+/// The [`DEFORMATION_VALUES`] numbers of a deforming solid's state, in format order.
+fn deformation_values(d: &DeformationState) -> [Real; DEFORMATION_VALUES] {
+    let mut v = [0.0; DEFORMATION_VALUES];
+    for (k, r) in d.undulation.ramps.iter().enumerate() {
+        v[5 * k..5 * k + 5].copy_from_slice(&[r.start, r.from, r.slope, r.to, r.duration]);
+    }
+    let p = &d.propulsion;
+    v[20..].copy_from_slice(&[
+        d.undulation.phase0,
+        d.angle,
+        p.cycle,
+        p.time,
+        p.thrust,
+        p.speed,
+        p.power,
+        p.froude_efficiency,
+        p.mean_thrust,
+        p.mean_speed,
+        p.mean_power,
+    ]);
+    v
+}
+
+/// The inverse of [`deformation_values`] (`v` has [`DEFORMATION_VALUES`] entries).
+fn deformation_from(v: &[Real]) -> DeformationState {
+    let ramp = |k: usize| Ramp {
+        start: v[5 * k],
+        from: v[5 * k + 1],
+        slope: v[5 * k + 2],
+        to: v[5 * k + 3],
+        duration: v[5 * k + 4],
+    };
+    DeformationState {
+        undulation: UndulationState {
+            ramps: [ramp(0), ramp(1), ramp(2), ramp(3)],
+            phase0: v[20],
+        },
+        angle: v[21],
+        propulsion: Propulsion {
+            cycle: v[22],
+            time: v[23],
+            thrust: v[24],
+            speed: v[25],
+            power: v[26],
+            froude_efficiency: v[27],
+            mean_thrust: v[28],
+            mean_speed: v[29],
+            mean_power: v[30],
+        },
+    }
 }
 
 #[cfg(test)]
@@ -365,6 +443,24 @@ mod tests {
                     power: 0.5,
                     ..Default::default()
                 }],
+                deformations: vec![DeformationState {
+                    undulation: UndulationState {
+                        ramps: [Ramp {
+                            start: 0.25,
+                            from: 1.0,
+                            slope: -0.5,
+                            to: 2.0,
+                            duration: 0.125,
+                        }; 4],
+                        phase0: 3.5,
+                    },
+                    angle: -0.01,
+                    propulsion: Propulsion {
+                        cycle: 4.0,
+                        froude_efficiency: 0.3,
+                        ..Default::default()
+                    },
+                }],
             },
         }
     }
@@ -390,8 +486,13 @@ mod tests {
             decode(b"PK\x03\x04 a zip file"),
             Err(SnapshotError::Foreign)
         );
-        let mut v3 = bytes.clone();
-        v3[8] = 3;
-        assert_eq!(decode(&v3), Err(SnapshotError::Version { found: 3 }));
+        let mut next = bytes.clone();
+        next[8] = FORMAT_VERSION as u8 + 1;
+        assert_eq!(
+            decode(&next),
+            Err(SnapshotError::Version {
+                found: FORMAT_VERSION + 1
+            })
+        );
     }
 }

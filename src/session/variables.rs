@@ -5,6 +5,7 @@
 
 use std::collections::HashMap;
 
+use crate::body::UndulationInput;
 use crate::math::Real;
 use crate::scene::{DeclaredCausality, Scene, VariableTarget, ENGINE_OUTPUTS};
 
@@ -74,6 +75,19 @@ pub enum BodyQuantity {
     TorquePressure,
     /// Viscous part of the torque.
     TorqueViscous,
+    /// An undulating body's F·e along its heading (thrust minus drag).
+    Thrust,
+    /// An undulating body's phase φ mod 2π.
+    Phase,
+    /// An undulating body's Froude efficiency over the last complete period.
+    FroudeEfficiency,
+    /// An undulating body's pressure thrust along the heading, mean over the last period.
+    MeanPressureThrust,
+    /// An undulating body's power spent on the fluid, mean over the last period.
+    MeanPower,
+    /// An undulating body's speed along its heading (relative to the undisturbed fluid), mean over
+    /// the last period.
+    MeanSpeed,
 }
 
 impl BodyQuantity {
@@ -97,6 +111,16 @@ impl BodyQuantity {
         Self::TorqueViscous,
     ];
 
+    /// The extra outputs of an undulating body (issue 5), after [`Self::ALL`].
+    pub const SWIMMING: [Self; 6] = [
+        Self::Thrust,
+        Self::Phase,
+        Self::FroudeEfficiency,
+        Self::MeanPressureThrust,
+        Self::MeanPower,
+        Self::MeanSpeed,
+    ];
+
     /// The name suffix after `<body>.`.
     pub fn suffix(self) -> &'static str {
         match self {
@@ -116,6 +140,12 @@ impl BodyQuantity {
             Self::FyViscous => "fy_viscous",
             Self::TorquePressure => "torque_pressure",
             Self::TorqueViscous => "torque_viscous",
+            Self::Thrust => "thrust",
+            Self::Phase => "phase",
+            Self::FroudeEfficiency => "froude_efficiency",
+            Self::MeanPressureThrust => "mean_pressure_thrust",
+            Self::MeanPower => "mean_power",
+            Self::MeanSpeed => "mean_speed",
         }
     }
 
@@ -126,7 +156,10 @@ impl BodyQuantity {
             Self::Vx | Self::Vy => "m/s",
             Self::Omega => "rad/s",
             Self::Torque | Self::TorquePressure | Self::TorqueViscous => "N",
-            Self::Power => "W/m",
+            Self::Power | Self::MeanPower => "W/m",
+            Self::Phase => "rad",
+            Self::FroudeEfficiency => "1",
+            Self::MeanSpeed => "m/s",
             _ => "N/m",
         }
     }
@@ -149,6 +182,16 @@ impl BodyQuantity {
             Self::FyViscous => "viscous part of fy",
             Self::TorquePressure => "pressure part of the torque",
             Self::TorqueViscous => "viscous part of the torque",
+            Self::Thrust => "fluid force along the heading (tail to head), thrust minus drag, per unit depth",
+            Self::Phase => "undulation phase mod 2 pi",
+            Self::FroudeEfficiency => {
+                "Froude efficiency <pressure thrust><speed>/<power> over the last complete period"
+            }
+            Self::MeanPressureThrust => "pressure force along the heading, mean over the last period",
+            Self::MeanPower => "power spent on the fluid, mean over the last period",
+            Self::MeanSpeed => {
+                "speed along the heading relative to the undisturbed fluid, mean over the last period"
+            }
         }
     }
 }
@@ -189,6 +232,13 @@ pub enum Binding {
     Output(EngineOutput),
     /// Declared by the scene; drives this engine quantity.
     Declared(VariableTarget),
+    /// An input of an undulating solid (`<body>.amplitude`, …; spec §10).
+    Undulation {
+        /// Index of the solid.
+        solid: u16,
+        /// Which input.
+        input: UndulationInput,
+    },
     /// Declared by the scene: the rate of an input DOF (0 = x, 1 = y, 2 = θ) of a solid.
     BodyInput {
         /// Index of the solid.
@@ -251,7 +301,13 @@ impl VariableTable {
             })
             .collect();
         for (k, b) in scene.body.iter().enumerate() {
-            for q in BodyQuantity::ALL {
+            let swims = b.undulation.is_some();
+            let extra = if swims {
+                &BodyQuantity::SWIMMING[..]
+            } else {
+                &[]
+            };
+            for &q in BodyQuantity::ALL.iter().chain(extra) {
                 let o = EngineOutput::Body {
                     solid: k as u16,
                     quantity: q,
@@ -267,6 +323,28 @@ impl VariableTable {
                     description: format!("{}: {}", b.name, o.description()),
                     tunable: false,
                     binding: Binding::Output(o),
+                });
+            }
+        }
+        for (k, b) in scene.body.iter().enumerate() {
+            let Some(u) = &b.undulation else { continue };
+            let (bounds, initial) = (u.bounds(), u.initial());
+            for input in UndulationInput::ALL {
+                let (min, max) = bounds[input.index()];
+                vars.push(Variable {
+                    name: format!("{}.{}", b.name, input.suffix()),
+                    value_reference: 0,
+                    causality: Causality::Input,
+                    unit: input.unit().to_string(),
+                    start: initial[input.index()],
+                    min,
+                    max,
+                    description: format!("{}: {}", b.name, input.description()),
+                    tunable: false,
+                    binding: Binding::Undulation {
+                        solid: k as u16,
+                        input,
+                    },
                 });
             }
         }

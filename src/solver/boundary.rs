@@ -14,6 +14,8 @@ use crate::body::{BodyLoads, BodyState, RigidBody, SolidSetup, WallCondition};
 use crate::math::{Real, Vector};
 use crate::sph::ghosts::GhostLoad;
 
+use super::deformation::{Deformation, DeformationState};
+
 /// Sign-alternating growing accelerations in a row that count as the added-mass instability.
 pub const ADDED_MASS_FLIPS: u32 = 6;
 /// Growth factor between successive accelerations of opposite sign that counts as growing.
@@ -61,6 +63,10 @@ pub struct Boundary {
     pub moving: bool,
     /// Whether any solid has a free DOF (otherwise loads are only needed for outputs).
     pub free: bool,
+    /// Per solid: its deformation, if it undulates (spec §10).
+    pub deform: Vec<Option<Deformation>>,
+    /// The time the ghosts are placed at (the current stage's).
+    pub time: Real,
 }
 
 impl Boundary {
@@ -83,23 +89,44 @@ impl Boundary {
             loads: Vec::new(),
             moving: false,
             free: false,
+            deform: Vec::new(),
+            time: 0.0,
         };
         for (k, s) in solids.iter().enumerate() {
             let start = b.offset.len();
+            let mut body = s.body.clone();
+            let deform = body.undulation.map(|u| {
+                // Material coordinates (s, η): body frame from the head. The centre of mass of a
+                // deforming solid is its ghosts' centroid (equal ghost masses, see deformation.rs).
+                let (sn, cs) = body.initial.angle.sin_cos();
+                let material: Vec<Vector> = s
+                    .ghosts
+                    .iter()
+                    .map(|g| {
+                        let d = g - body.initial.pos;
+                        Vector::new(cs * d.x + sn * d.y, -sn * d.x + cs * d.y) - u.head
+                    })
+                    .collect();
+                let n = s.ghosts.len().max(1) as Real;
+                body.initial.pos = s.ghosts.iter().sum::<Vector>() / n;
+                Deformation::new(u, material, body.dofs[2].is_free())
+            });
             for g in &s.ghosts {
-                b.offset.push(g - s.body.initial.pos);
+                b.offset.push(g - body.initial.pos);
                 b.owner.push(k as u32);
-                b.no_slip.push(s.body.wall == WallCondition::NoSlip);
+                b.no_slip.push(body.wall == WallCondition::NoSlip);
             }
             b.ranges.push(start..b.offset.len());
-            b.moving |= !s.body.is_static();
-            b.free |= s.body.has_free_dof();
+            b.moving |= !body.is_static() || deform.is_some();
+            b.free |= body.has_free_dof();
+            b.deform.push(deform);
+            let body = body;
             b.solids.push(SolidState {
-                body: s.body.clone(),
-                state: s.body.initial,
+                state: body.initial,
+                start: body.initial,
+                body,
                 loads: BodyLoads::default(),
                 input_rate: [0.0; 3],
-                start: s.body.initial,
                 sum: BodyState::default(),
                 watch: [(0.0, 0); 3],
             });
@@ -130,12 +157,21 @@ impl Boundary {
         self.ranges[k].clone()
     }
 
-    /// Places every ghost from its solid's state: r_j = r_c + R(θ − θ0) d_j, u_j = V_c + ω × (r_j − r_c)
-    /// + surface velocity, a_j = a_c + α × (r_j − r_c) − ω² (r_j − r_c) (spec §7).
+    /// Places every ghost from its solid's state at [`Self::time`]: r_j = r_c + R(θ − θ0) d_j,
+    /// u_j = V_c + ω × (r_j − r_c) + surface velocity, a_j = a_c + α × (r_j − r_c) − ω² (r_j − r_c)
+    /// (spec §7). A deforming solid's ghost (spec §10) sits at arm R(θ) Q_j with
+    /// u_j = V_c + ω × arm + R(θ) W_j and a_j = a_c + α × arm − ω² arm + 2ω × R(θ) W_j + R(θ) A_j,
+    /// (Q, W, A) its corrected deformation ([`Deformation::evaluate`]).
     pub fn place(&mut self) {
+        let t = self.time;
+        for d in self.deform.iter_mut().flatten() {
+            d.evaluate(t);
+        }
         let solids = &self.solids;
         let offset = &self.offset;
         let owner = &self.owner;
+        let deform = &self.deform;
+        let ranges = &self.ranges;
         self.pos
             .par_iter_mut()
             .zip(self.vel.par_iter_mut())
@@ -143,8 +179,22 @@ impl Boundary {
             .enumerate()
             .with_min_len(1024)
             .for_each(|(g, ((x, u), a))| {
-                let s = &solids[owner[g] as usize];
+                let k = owner[g] as usize;
+                let s = &solids[k];
                 let st = &s.state;
+                if let Some(d) = &deform[k] {
+                    let m = d.motion(g - ranges[k].start);
+                    let (sn, cs) = st.angle.sin_cos();
+                    let rot = |v: Vector| Vector::new(cs * v.x - sn * v.y, sn * v.x + cs * v.y);
+                    let arm = rot(m.pos);
+                    let w = rot(m.vel);
+                    *x = st.pos + arm;
+                    *u = st.point_velocity(arm) + w;
+                    *a = st.point_acceleration(arm)
+                        + 2.0 * st.omega * Vector::new(-w.y, w.x)
+                        + rot(m.acc);
+                    return;
+                }
                 let turn = st.angle - s.body.initial.angle;
                 let (c, sn) = (turn.cos(), turn.sin());
                 let d = offset[g];
@@ -179,9 +229,16 @@ impl Boundary {
 
     /// Evaluates the free DOFs' accelerations from the loads of the last evaluation (spec §9) into
     /// each solid's state.
+    /// A deforming solid's moment of inertia follows its shape, I(t) = I0 J(t)/J(0), and
+    /// d(Iω)/dt = T gives dω/dt = (T − İ ω)/I.
     pub fn accelerate(&mut self, body_force: Vector) {
-        for s in &mut self.solids {
-            let (a, alpha) = s.body.free_accelerations(&s.loads, body_force);
+        for (s, d) in self.solids.iter_mut().zip(&self.deform) {
+            let (a, mut alpha) = s.body.free_accelerations(&s.loads, body_force);
+            if let Some(d) = d {
+                let r = d.recoil;
+                let i = s.body.inertia * r.inertia_ratio;
+                alpha = (s.loads.torque - s.body.inertia * r.inertia_rate * s.state.omega) / i;
+            }
             for k in 0..3 {
                 if s.body.dofs[k].is_free() {
                     match k {
@@ -199,13 +256,20 @@ impl Boundary {
         for s in &mut self.solids {
             s.start = s.state;
         }
+        for d in self.deform.iter_mut().flatten() {
+            d.save_start();
+        }
     }
 
     /// Back to the start-of-step states (a failed step).
-    pub fn restore_start(&mut self) {
+    pub fn restore_start(&mut self, t: Real) {
         for s in &mut self.solids {
             s.state = s.start;
         }
+        for d in self.deform.iter_mut().flatten() {
+            d.restore_start();
+        }
+        self.time = t;
         self.place();
     }
 
@@ -250,6 +314,10 @@ impl Boundary {
             s.body
                 .apply_kinematic_dofs(&mut s.state, &s0, t_next, t_step, s.input_rate);
         }
+        for d in self.deform.iter_mut().flatten() {
+            d.rk_stage(first, last, w, c, dt);
+        }
+        self.time = t_next;
     }
 
     /// The leapfrog's drift to the midpoint (r½ = r + Δt/2 V, V½ = V + Δt/2 a) and, after the
@@ -277,6 +345,10 @@ impl Boundary {
             s.body
                 .apply_kinematic_dofs(&mut s.state, &s0, t_next, t_step, s.input_rate);
         }
+        for d in self.deform.iter_mut().flatten() {
+            d.leapfrog(kick, dt);
+        }
+        self.time = t_next;
     }
 
     /// After a completed step: the added-mass watch (spec §9). A free DOF whose acceleration changed
@@ -321,14 +393,29 @@ impl Boundary {
         self.solids.iter().map(|s| s.state)
     }
 
-    /// Restores saved states (same solids, same order).
-    pub fn set_states(&mut self, states: &[BodyState]) {
+    /// The deforming solids' states, for saving (scene order of the deforming solids).
+    pub fn deformation_states(&self) -> impl Iterator<Item = DeformationState> + '_ {
+        self.deform.iter().flatten().map(|d| d.state)
+    }
+
+    /// Restores saved states at time t (same solids, same order; `deformations` for the deforming
+    /// solids in order).
+    pub fn set_states(&mut self, states: &[BodyState], deformations: &[DeformationState], t: Real) {
         for (s, st) in self.solids.iter_mut().zip(states) {
             s.state = *st;
             s.start = *st;
         }
+        for (d, st) in self.deform.iter_mut().flatten().zip(deformations) {
+            d.set_state(*st);
+        }
         self.reset_watch();
+        self.time = t;
         self.place();
+    }
+
+    /// How many solids deform.
+    pub fn deforming(&self) -> usize {
+        self.deform.iter().flatten().count()
     }
 
     /// Sets the kinematic DOFs at time t (used at start-up and after a restore).
@@ -338,6 +425,24 @@ impl Boundary {
             s.body
                 .apply_kinematic_dofs(&mut s.state, &s0, t, t, s.input_rate);
         }
+        self.time = t;
         self.place();
+    }
+
+    /// After a completed step of size `dt` ending at t: the deforming solids' period averages of
+    /// the pressure thrust, the speed along the heading relative to `stream` (the undisturbed
+    /// fluid's velocity) and the power (spec §10, issue 5's `froude_efficiency`).
+    pub fn after_step(&mut self, t: Real, dt: Real, stream: Vector) {
+        for (s, d) in self.solids.iter().zip(self.deform.iter_mut()) {
+            if let Some(d) = d {
+                let e = d.heading(s.state.angle);
+                let phase = d.phase(t);
+                let thrust = s.loads.pressure_force.dot(&e);
+                let speed = (s.state.vel - stream).dot(&e);
+                d.state
+                    .propulsion
+                    .add(phase, dt, thrust, speed, s.loads.power);
+            }
+        }
     }
 }

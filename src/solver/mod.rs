@@ -12,6 +12,7 @@
 //! 5. every `reorder_interval` successful steps, the particles are sorted cell by cell (locality).
 
 pub mod boundary;
+pub mod deformation;
 pub mod integrator;
 pub mod pipeline;
 pub mod timestep;
@@ -22,10 +23,11 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 pub use boundary::Boundary;
+pub use deformation::{DeformationState, Propulsion};
 pub use integrator::Integrator;
 pub use pipeline::{PassInfo, PassSchedule, Pipeline, RelaxationZone, SolidPasses};
 
-use crate::body::{BodyLoads, BodyState, SolidSetup};
+use crate::body::{BodyLoads, BodyState, SolidSetup, UndulationInput};
 use crate::sph::ghosts::{
     ghost_density_extension, ghost_loads, ghost_pressure, GhostInputs, GhostValues,
 };
@@ -198,6 +200,23 @@ pub struct SolverState {
     pub bodies: Vec<BodyState>,
     /// The loads on the solids at the last evaluation (outputs), in scene order.
     pub loads: Vec<BodyLoads>,
+    /// The deforming solids' undulation, recoil angle and period averages, in scene order.
+    pub deformations: Vec<DeformationState>,
+}
+
+/// What an undulating solid reports besides its pose and loads (spec §10, issue 5).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Swimming {
+    /// The fluid's force along the heading, F·e (N/m): thrust minus drag.
+    pub thrust: Real,
+    /// The phase φ mod 2π.
+    pub phase: Real,
+    /// The heading e (unit, from the tail to the head).
+    pub heading: Vector,
+    /// The inputs' current (ramped) values: amplitude, frequency, wavelength, bias.
+    pub inputs: [Real; 4],
+    /// Period averages of the last complete period.
+    pub propulsion: Propulsion,
 }
 
 /// What one completed step did.
@@ -448,9 +467,11 @@ impl Solver {
         out.since_reorder = self.since_reorder;
         out.bodies.clear();
         out.loads.clear();
+        out.deformations.clear();
         if let Some(b) = &self.boundary {
             out.bodies.extend(b.states());
             out.loads.extend(b.solids.iter().map(|s| s.loads));
+            out.deformations.extend(b.deformation_states());
         }
     }
 
@@ -501,6 +522,36 @@ impl Solver {
         }
     }
 
+    /// Sets input `which` of the undulating solid k to `value` from now on (ramped, spec §10).
+    /// Ignored for a solid that does not undulate; the same value again changes nothing.
+    pub fn set_undulation_input(&mut self, k: usize, which: UndulationInput, value: Real) {
+        let t = self.time;
+        if let Some(d) = self
+            .boundary
+            .as_mut()
+            .and_then(|b| b.deform.get_mut(k))
+            .and_then(Option::as_mut)
+        {
+            d.set_input(which, value, t);
+        }
+    }
+
+    /// The swimming outputs of solid k, if it undulates.
+    pub fn swimming(&self, k: usize) -> Option<Swimming> {
+        let b = self.boundary.as_ref()?;
+        let d = b.deform.get(k)?.as_ref()?;
+        let s = b.solids.get(k)?;
+        let e = d.heading(s.state.angle);
+        let t = self.time;
+        Some(Swimming {
+            thrust: s.loads.force.dot(&e),
+            phase: d.phase(t).rem_euclid(2.0 * crate::math::PI),
+            heading: e,
+            inputs: d.undulation.inputs(&d.state.undulation, t),
+            propulsion: d.state.propulsion,
+        })
+    }
+
     /// Continues from a saved state; the next steps repeat those that followed the save bit for bit.
     /// The state must come from a solver of the same configuration (scene); its particle arrays must
     /// be consistent.
@@ -524,7 +575,11 @@ impl Solver {
             return Err(SolverError::InconsistentState);
         }
         let solids = self.boundary.as_ref().map_or(0, |b| b.solids.len());
-        if state.bodies.len() != solids || state.loads.len() != solids {
+        let deforming = self.boundary.as_ref().map_or(0, Boundary::deforming);
+        if state.bodies.len() != solids
+            || state.loads.len() != solids
+            || state.deformations.len() != deforming
+        {
             return Err(SolverError::InconsistentState);
         }
         self.particles.clone_from(p);
@@ -533,7 +588,7 @@ impl Solver {
         self.since_reorder = state.since_reorder;
         self.size_workspace();
         if let Some(b) = &mut self.boundary {
-            b.set_states(&state.bodies);
+            b.set_states(&state.bodies, &state.deformations, state.time);
             for (s, l) in b.solids.iter_mut().zip(&state.loads) {
                 s.loads = *l;
             }
@@ -686,7 +741,15 @@ impl Solver {
         let w = &mut self.work;
         let nf = p.len();
         w.all_pos[..nf].copy_from_slice(&p.pos);
-        w.all_pos[nf..].copy_from_slice(&b.pos);
+        match (&self.metric, b.moving) {
+            // A moving solid may cross a periodic edge: its ghosts take part wrapped into the box.
+            (MetricKind::Periodic(m), true) => {
+                for (x, g) in w.all_pos[nf..].iter_mut().zip(&b.pos) {
+                    *x = m.wrap(*g);
+                }
+            }
+            _ => w.all_pos[nf..].copy_from_slice(&b.pos),
+        }
         w.all_vel[..nf].copy_from_slice(&p.vel);
         w.all_vel[nf..].copy_from_slice(&b.vel);
         w.all_rho[..nf].copy_from_slice(&p.rho);
@@ -954,7 +1017,7 @@ impl Solver {
                 *d = s.drho;
             });
         if let Some(b) = &mut self.boundary {
-            b.restore_start();
+            b.restore_start(self.time);
         }
         self.list.invalidate();
     }
@@ -1023,6 +1086,16 @@ impl Solver {
         self.time += dt;
         self.last_dt = dt;
         self.steps += 1;
+        if let Some(b) = &mut self.boundary {
+            if b.deforming() > 0 {
+                let stream = self
+                    .config
+                    .pipeline
+                    .relaxation
+                    .map_or(Vector::zeros(), |z| z.target(self.time));
+                b.after_step(self.time, dt, stream);
+            }
+        }
         self.since_reorder += 1;
         if self.since_reorder >= self.config.reorder_interval {
             self.reorder();

@@ -1,0 +1,356 @@
+//! The ghosts of an undulating body (spec §10): each keeps its material coordinates (s, η) and is
+//! placed on the deformed midline at every Runge–Kutta stage, with the deformation's velocity and
+//! acceleration, after the recoil correction.
+//!
+//! Recoil correction. The raw deformation p_i(t) (body frame, [`Midline::point`]) moves the ghosts'
+//! centroid c and carries an angular momentum about it. Relative to the centroid,
+//! q_i = p_i − c, w_i = ṗ_i − ċ, a'_i = p̈_i − c̈, so Σ q_i = Σ w_i = 0: no linear momentum (the
+//! ghosts have equal masses). With J = Σ |q_i|² and L = Σ q_i × w_i, the frame turns at
+//! ω_d = −L/J (θ_d = ∫ ω_d dt, integrated in the solver's stages), and the corrected motion
+//! Q_i = R(θ_d) q_i, W_i = R(θ_d)(w_i + ω_d ẑ × q_i),
+//! A_i = R(θ_d)(a'_i + 2 ω_d ẑ × w_i + α_d ẑ × q_i − ω_d² q_i)
+//! has Σ Q_i × W_i = L + ω_d J = 0. The rigid DOFs then move the corrected shape: the free ones by
+//! the fluid's loads alone. The angular part applies only when the angle DOF is free (a fixed or
+//! prescribed angle holds the frame, as in the published surge-only set-up).
+
+use crate::body::rigid::cross;
+use crate::body::undulation::{Midline, PointMotion};
+use crate::body::{Undulation, UndulationInput, UndulationState};
+use crate::math::{Real, Vector, PI};
+
+/// What a deformation carries from step to step (saved with the solver state).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct DeformationState {
+    /// The inputs' ramps and the phase.
+    pub undulation: UndulationState,
+    /// The recoil angle θ_d.
+    pub angle: Real,
+    /// The period averages of the propulsion.
+    pub propulsion: Propulsion,
+}
+
+/// Period averages of an undulating body's propulsion: sums over the current undulation period
+/// and the results of the last complete one.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Propulsion {
+    /// ⌊φ/2π⌋ of the period being summed.
+    pub cycle: Real,
+    /// Σ Δt over the current period.
+    pub time: Real,
+    /// Σ T_p Δt: the pressure force along the heading.
+    pub thrust: Real,
+    /// Σ U Δt: the speed along the heading relative to the undisturbed fluid.
+    pub speed: Real,
+    /// Σ P Δt: the power spent on the fluid.
+    pub power: Real,
+    /// η_F = ⟨T_p⟩⟨U⟩/⟨P⟩ over the last complete period (0 before the first).
+    pub froude_efficiency: Real,
+    /// ⟨T_p⟩ over the last complete period.
+    pub mean_thrust: Real,
+    /// ⟨U⟩ over the last complete period.
+    pub mean_speed: Real,
+    /// ⟨P⟩ over the last complete period.
+    pub mean_power: Real,
+}
+
+impl Propulsion {
+    /// Adds one completed step of size `dt` at phase `phase` (after it): pressure thrust `thrust`,
+    /// relative speed `speed`, power `power`. Closes the period when the phase passes 2π k.
+    pub fn add(&mut self, phase: Real, dt: Real, thrust: Real, speed: Real, power: Real) {
+        let cycle = (phase / (2.0 * PI)).floor();
+        if cycle > self.cycle && self.time > 0.0 {
+            let n = self.time;
+            self.mean_thrust = self.thrust / n;
+            self.mean_speed = self.speed / n;
+            self.mean_power = self.power / n;
+            self.froude_efficiency = if self.mean_power.abs() > 0.0 {
+                self.mean_thrust * self.mean_speed / self.mean_power
+            } else {
+                0.0
+            };
+            (self.time, self.thrust, self.speed, self.power) = (0.0, 0.0, 0.0, 0.0);
+        }
+        self.cycle = self.cycle.max(cycle);
+        self.time += dt;
+        self.thrust += thrust * dt;
+        self.speed += speed * dt;
+        self.power += power * dt;
+    }
+}
+
+/// The recoil correction of the last evaluation.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Recoil {
+    /// ω_d.
+    pub omega: Real,
+    /// dω_d/dt.
+    pub alpha: Real,
+    /// J(t)/J(0): the body's moment of inertia scales with it.
+    pub inertia_ratio: Real,
+    /// dJ/dt / J(0).
+    pub inertia_rate: Real,
+}
+
+/// One undulating solid's deformation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Deformation {
+    /// The constants.
+    pub undulation: Undulation,
+    /// Ramps, phase, θ_d and the period averages.
+    pub state: DeformationState,
+    /// Whether the angular correction applies (the angle DOF is free).
+    pub turns: bool,
+    /// The correction of the last evaluation.
+    pub recoil: Recoil,
+    material: Vec<Vector>,
+    midline: Midline,
+    /// Body-frame (Q, W, A) per ghost after the last evaluation.
+    motion: Vec<PointMotion>,
+    j0: Real,
+    angle_start: Real,
+    angle_sum: Real,
+}
+
+impl Deformation {
+    /// The deformation of a solid whose ghosts have material coordinates `material` (s, η).
+    pub fn new(undulation: Undulation, material: Vec<Vector>, turns: bool) -> Self {
+        let n = material.len();
+        let mut d = Deformation {
+            undulation,
+            state: DeformationState {
+                undulation: undulation.initial_state(),
+                ..Default::default()
+            },
+            turns,
+            recoil: Recoil::default(),
+            material,
+            midline: Midline::new(undulation.length),
+            motion: vec![PointMotion::default(); n],
+            j0: 1.0,
+            angle_start: 0.0,
+            angle_sum: 0.0,
+        };
+        d.evaluate(0.0);
+        d.j0 = d.second_moment().max(Real::MIN_POSITIVE);
+        d.evaluate(0.0);
+        d
+    }
+
+    fn second_moment(&self) -> Real {
+        self.motion.iter().map(|m| m.pos.norm_squared()).sum()
+    }
+
+    /// Places the deformation at time t: fills [`Self::motion`] with the corrected body-frame
+    /// position, velocity and acceleration of every ghost relative to the centroid.
+    pub fn evaluate(&mut self, t: Real) {
+        let w = self.undulation.wave_time(&self.state.undulation, t);
+        self.midline.fill(&w);
+        let n = self.material.len().max(1) as Real;
+        let (mut c, mut cv, mut ca) = (Vector::zeros(), Vector::zeros(), Vector::zeros());
+        for (m, x) in self.motion.iter_mut().zip(&self.material) {
+            *m = self.midline.point(x.x, x.y);
+            c += m.pos;
+            cv += m.vel;
+            ca += m.acc;
+        }
+        let (c, cv, ca) = (c / n, cv / n, ca / n);
+        let (mut j, mut dj, mut l, mut dl) = (0.0, 0.0, 0.0, 0.0);
+        for m in &mut self.motion {
+            m.pos -= c;
+            m.vel -= cv;
+            m.acc -= ca;
+            j += m.pos.norm_squared();
+            dj += 2.0 * m.pos.dot(&m.vel);
+            l += cross(m.pos, m.vel);
+            dl += cross(m.pos, m.acc);
+        }
+        let j = j.max(Real::MIN_POSITIVE);
+        let (omega, alpha) = if self.turns {
+            (-l / j, -(dl * j - l * dj) / (j * j))
+        } else {
+            (0.0, 0.0)
+        };
+        let (sn, cs) = self.state.angle.sin_cos();
+        let rot = |v: Vector| Vector::new(cs * v.x - sn * v.y, sn * v.x + cs * v.y);
+        let perp = |v: Vector| Vector::new(-v.y, v.x);
+        for m in &mut self.motion {
+            let (q, u, a) = (m.pos, m.vel, m.acc);
+            m.pos = rot(q);
+            m.vel = rot(u + omega * perp(q));
+            m.acc = rot(a + 2.0 * omega * perp(u) + alpha * perp(q) - omega * omega * q);
+        }
+        self.recoil = Recoil {
+            omega,
+            alpha,
+            inertia_ratio: j / self.j0,
+            inertia_rate: dj / self.j0,
+        };
+    }
+
+    /// The corrected body-frame motion of this solid's ghost `i` (relative to the centroid).
+    #[inline]
+    pub fn motion(&self, i: usize) -> &PointMotion {
+        &self.motion[i]
+    }
+
+    /// Sets an input's target from time t on (ramped).
+    pub fn set_input(&mut self, which: UndulationInput, value: Real, t: Real) {
+        self.undulation
+            .set_input(&mut self.state.undulation, which, value, t);
+    }
+
+    /// The phase φ(t).
+    pub fn phase(&self, t: Real) -> Real {
+        self.undulation.phase(&self.state.undulation, t)
+    }
+
+    /// The heading (unit vector from the tail to the head) of a body at rigid angle θ.
+    pub fn heading(&self, angle: Real) -> Vector {
+        let a = angle + self.state.angle;
+        -Vector::new(a.cos(), a.sin())
+    }
+
+    /// Saves θ_d at the start of a step.
+    pub fn save_start(&mut self) {
+        self.angle_start = self.state.angle;
+    }
+
+    /// Back to the start of the step.
+    pub fn restore_start(&mut self) {
+        self.state.angle = self.angle_start;
+    }
+
+    /// A Runge–Kutta stage of θ_d, as [`super::boundary::Boundary::rk_stage`] does for the DOFs.
+    pub fn rk_stage(&mut self, first: bool, last: bool, w: Real, c: Real, dt: Real) {
+        let k = self.recoil.omega;
+        if first {
+            self.angle_sum = 0.0;
+        }
+        self.angle_sum += k * w;
+        self.state.angle = if last {
+            self.angle_start + self.angle_sum * dt
+        } else {
+            self.angle_start + k * c * dt
+        };
+    }
+
+    /// The leapfrog's drift (θ½ = θ + Δt/2 ω) and, after the kick, θ' = θ + Δt ω½.
+    pub fn leapfrog(&mut self, kick: bool, dt: Real) {
+        let k = self.recoil.omega;
+        self.state.angle = if kick {
+            self.angle_start + k * dt
+        } else {
+            self.angle_start + 0.5 * k * dt
+        };
+    }
+
+    /// Continues from a saved state.
+    pub fn set_state(&mut self, state: DeformationState) {
+        self.state = state;
+        self.angle_start = state.angle;
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    /// A NACA0012-like ghost cloud of unit length on a lattice of spacing 0.02.
+    fn fish(turns: bool) -> Deformation {
+        let und = Undulation {
+            length: 1.0,
+            startup_time: 0.5,
+            ramp_time: 0.25,
+            initial: [0.1, 1.0, 1.0, 0.0],
+            bounds: [(0.0, 0.15), (0.0, 3.0), (0.5, 2.0), (-1.0, 1.0)],
+            head: Vector::new(-0.4, 0.0),
+        };
+        let mut material = Vec::new();
+        for i in 0..50 {
+            for j in -3..=3 {
+                let s = (i as Real + 0.5) * 0.02;
+                let eta = j as Real * 0.01;
+                if eta.abs() <= crate::body::shape::naca_half_thickness(s, 1.0, 0.12, false) + 0.01
+                {
+                    material.push(Vector::new(s, eta));
+                }
+            }
+        }
+        Deformation::new(und, material, turns)
+    }
+
+    #[test]
+    fn the_deformation_carries_no_momentum() {
+        let mut d = fish(true);
+        d.set_input(UndulationInput::Bias, 0.4, 0.3);
+        d.state.angle = 0.2;
+        for &t in &[0.1, 0.4, 0.77, 1.3] {
+            d.evaluate(t);
+            let (mut p, mut l) = (Vector::zeros(), 0.0);
+            let mut scale = 0.0;
+            for m in &d.motion {
+                p += m.vel;
+                l += cross(m.pos, m.vel);
+                scale += m.vel.norm() * m.pos.norm();
+            }
+            assert!(
+                p.norm() < 1e-12 * d.motion.len() as Real,
+                "linear momentum {p:?}"
+            );
+            assert!(
+                l.abs() < 1e-12 * scale.max(1.0),
+                "angular momentum {l} (scale {scale})"
+            );
+            assert!(d.recoil.omega != 0.0 || t < 0.2);
+        }
+    }
+
+    #[test]
+    fn the_corrected_rates_are_consistent() {
+        let mut d = fish(true);
+        d.set_input(UndulationInput::Frequency, 1.5, 0.6);
+        let (t, e) = (0.71, 1e-5);
+        // θ_d held: the rates of Q at fixed θ_d are W minus the frame's turn; integrate it instead
+        // by finite differences of the uncorrected frame with θ_d following ω_d.
+        d.state.angle = 0.0;
+        d.evaluate(t);
+        let mid = d.motion.clone();
+        let omega = d.recoil.omega;
+        d.state.angle = -omega * e;
+        d.evaluate(t - e);
+        let before = d.motion.clone();
+        d.state.angle = omega * e;
+        d.evaluate(t + e);
+        let after = d.motion.clone();
+        for i in (0..mid.len()).step_by(7) {
+            let v = (after[i].pos - before[i].pos) / (2.0 * e);
+            assert!(
+                (v - mid[i].vel).norm() < 1e-4,
+                "ghost {i}: {v:?} vs {:?}",
+                mid[i].vel
+            );
+        }
+    }
+
+    #[test]
+    fn without_turning_only_the_centroid_is_removed() {
+        let mut d = fish(false);
+        d.evaluate(0.9);
+        assert_eq!(d.recoil.omega, 0.0);
+        let p: Vector = d.motion.iter().map(|m| m.vel).sum();
+        assert!(p.norm() < 1e-12 * d.motion.len() as Real);
+    }
+
+    #[test]
+    fn periods_close_at_each_turn_of_the_phase() {
+        let mut pr = Propulsion::default();
+        let dt = 0.01;
+        for k in 1..=250 {
+            let phase = 2.0 * PI * k as Real * dt;
+            pr.add(phase, dt, 2.0, 0.5, 4.0);
+        }
+        assert!((pr.froude_efficiency - 0.25).abs() < 1e-12);
+        assert!((pr.mean_thrust - 2.0).abs() < 1e-12);
+    }
+}
