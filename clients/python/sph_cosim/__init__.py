@@ -56,3 +56,10 @@ __all__ = [
     "Vec2",
 ]
 __version__ = "0.1.0"
+
+try:  # Gymnasium is optional (`pip install sph-cosim[gym]`): with it, `import sph_cosim` registers
+    import gymnasium as _gymnasium  # noqa: F401  the `sph_cosim/FishSwim-v0` environment.
+except ImportError:  # pragma: no cover
+    pass
+else:
+    from . import envs  # noqa: F401

@@ -1,0 +1,174 @@
+"""``FishSwimEnv``: swimming control of an undulating fish through the co-simulation interface.
+
+Actions are the fish's four inputs, ``<body>.amplitude``, ``.frequency``, ``.wavelength`` and
+``.bias``, within the bounds the server declares for them (a :class:`gymnasium.spaces.Box`). One
+environment step is one communication step of ``control_dt`` seconds (default: a tenth of the
+initial undulation period). The server ramps every input change over its ramp time and integrates
+the phase, so any action sequence keeps the body surface continuous.
+
+Observation (float32): the velocity in the body frame (surge u along the heading, sway v to its
+left), the yaw angle relative to the start, the yaw rate, sin and cos of the undulation phase, and
+the fluid force in the body frame (along, across) and its torque.
+
+Reward: ``"speed"`` (default) is ``-|u - target_speed| / target_speed``, speed tracking;
+``"efficiency"`` is the Froude efficiency over the last complete period (``<body>.froude_efficiency``)
+minus the same tracking penalty times ``speed_weight``.
+
+``reset`` restores a state saved on the server right after ``init`` (no scene rebuild); the first
+``reset`` creates the session.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ..client import Client, Session, StepResult
+from ..errors import StepDiscarded
+
+INPUTS = ("amplitude", "frequency", "wavelength", "bias")
+OBSERVATION = ("surge", "sway", "yaw", "yaw_rate", "sin_phase", "cos_phase", "force_along", "force_across", "torque")
+
+
+class FishSwimEnv(gym.Env):
+    """Closed-loop swimming on a server at ``address`` (``host:port``)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        address: str,
+        scene: str = "fish_control",
+        body: str = "fish",
+        overrides: Optional[Sequence[str]] = None,
+        control_dt: Optional[float] = None,
+        max_episode_steps: int = 200,
+        target_speed: float = 0.3,
+        reward: str = "speed",
+        speed_weight: float = 1.0,
+        token: Optional[str] = None,
+        timeout: Optional[float] = 600.0,
+    ) -> None:
+        if reward not in ("speed", "efficiency"):
+            raise ValueError(f"reward must be 'speed' or 'efficiency', not {reward!r}")
+        if not (target_speed > 0 and math.isfinite(target_speed)):
+            raise ValueError(f"target_speed must be finite and > 0, not {target_speed!r}")
+        self.address = address
+        self.scene = scene
+        self.body = body
+        self.overrides = list(overrides or [])
+        self.max_episode_steps = int(max_episode_steps)
+        self.target_speed = float(target_speed)
+        self.reward_kind = reward
+        self.speed_weight = float(speed_weight)
+        self._client = Client(address, token=token, timeout=timeout)
+        self._session: Optional[Session] = None
+        self._initial: Optional[str] = None
+        self._steps = 0
+        # The model description (bounds, period) comes from one session that stays for the episodes.
+        self._open()
+        assert self._session is not None
+        low = np.array([self._session.variable(f"{body}.{k}").min for k in INPUTS], dtype=np.float32)
+        high = np.array([self._session.variable(f"{body}.{k}").max for k in INPUTS], dtype=np.float32)
+        self.action_space = spaces.Box(low=low, high=high, dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(OBSERVATION),), dtype=np.float32)
+        self.initial_action = np.array([self._session.variable(f"{body}.{k}").start for k in INPUTS], dtype=np.float32)
+        frequency = float(self.initial_action[1])
+        self.control_dt = float(control_dt) if control_dt is not None else 0.1 / max(frequency, 1e-9)
+        if not (self.control_dt > 0 and math.isfinite(self.control_dt)):
+            raise ValueError(f"control_dt must be finite and > 0, not {control_dt!r}")
+        self._yaw0 = 0.0
+        self._last: Dict[str, float] = {}
+
+    # -- the session -----------------------------------------------------------------------------
+
+    def _open(self) -> None:
+        self._session = self._client.init(scene=self.scene, overrides=self.overrides)
+        self._initial = self._session.save()
+
+    def _out(self, name: str) -> float:
+        return self._last[f"{self.body}.{name}"]
+
+    def _observe(self) -> np.ndarray:
+        yaw = self._out("angle")
+        c, s = math.cos(yaw), math.sin(yaw)
+        # The body's heading is its x axis turned by the angle and reversed (head at s = 0); use the
+        # heading reported through the thrust's direction convention: e = -(cos, sin).
+        e = (-c, -s)
+        left = (-e[1], e[0])
+        vx, vy = self._out("vx"), self._out("vy")
+        fx, fy = self._out("fx"), self._out("fy")
+        phase = self._out("phase")
+        obs = [
+            vx * e[0] + vy * e[1],
+            vx * left[0] + vy * left[1],
+            yaw - self._yaw0,
+            self._out("omega"),
+            math.sin(phase),
+            math.cos(phase),
+            fx * e[0] + fy * e[1],
+            fx * left[0] + fy * left[1],
+            self._out("torque"),
+        ]
+        return np.asarray(obs, dtype=np.float32)
+
+    def _reward(self, obs: np.ndarray) -> float:
+        tracking = -abs(float(obs[0]) - self.target_speed) / self.target_speed
+        if self.reward_kind == "speed":
+            return tracking
+        return self._out("froude_efficiency") + self.speed_weight * tracking
+
+    # -- the Gymnasium API -----------------------------------------------------------------------
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[Dict[str, Any]] = None) -> Tuple[np.ndarray, Dict[str, Any]]:
+        super().reset(seed=seed)
+        assert self._session is not None and self._initial is not None
+        self._session.restore(self._initial)
+        self._last = self._session.get()
+        self._yaw0 = self._out("angle")
+        self._steps = 0
+        return self._observe(), {"time": self._session.time}
+
+    def step(self, action: Any) -> Tuple[np.ndarray, float, bool, bool, Dict[str, Any]]:
+        assert self._session is not None
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (len(INPUTS),):
+            raise ValueError(f"action must have {len(INPUTS)} entries {INPUTS}, got shape {np.shape(action)}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action {a.tolist()} is not finite")
+        low, high = self.action_space.low.astype(np.float64), self.action_space.high.astype(np.float64)
+        # float32 bounds: accept values within float32 rounding of the server's bounds, then clip.
+        tol = 1e-6 * np.maximum(1.0, np.abs(high))
+        if np.any(a < low - tol) or np.any(a > high + tol):
+            raise ValueError(f"action {a.tolist()} is outside the bounds {low.tolist()} .. {high.tolist()}")
+        lo = [self._session.variable(f"{self.body}.{k}").min for k in INPUTS]
+        hi = [self._session.variable(f"{self.body}.{k}").max for k in INPUTS]
+        inputs: Mapping[str, float] = {f"{self.body}.{k}": float(min(max(x, l), h)) for k, x, l, h in zip(INPUTS, a, lo, hi)}
+        info: Dict[str, Any] = {}
+        terminated = False
+        try:
+            result: StepResult = self._session.step(self.control_dt, inputs)
+            self._last = result.outputs
+        except StepDiscarded as e:
+            # The server kept the last good state: the episode ends there.
+            info["discarded"] = str(e)
+            terminated = True
+            self._last = self._session.get()
+        self._steps += 1
+        obs = self._observe()
+        reward = self._reward(obs)
+        truncated = self._steps >= self.max_episode_steps
+        info.update(time=self._session.time, speed=float(obs[0]))
+        return obs, float(reward), terminated, truncated, info
+
+    def close(self) -> None:
+        if self._session is not None:
+            try:
+                self._session.close()
+            finally:
+                self._session = None
+        self._client.close()

@@ -1,0 +1,68 @@
+"""The Gymnasium environment `sph_cosim/FishSwim-v0` against a real server (issue 5)."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import sph_cosim  # noqa: F401  registers the environment
+from sph_cosim.envs import FishSwimEnv
+
+COARSE = ["resolution.particles=12"]
+
+
+@pytest.fixture()
+def env(server):
+    e = gym.make("sph_cosim/FishSwim-v0", address=server.address, overrides=COARSE, max_episode_steps=5)
+    yield e
+    e.close()
+
+
+def test_the_environment_passes_the_gymnasium_checker(server):
+    e = FishSwimEnv(server.address, overrides=COARSE, max_episode_steps=4)
+    try:
+        check_env(e, skip_render_check=True)
+    finally:
+        e.close()
+
+
+def test_actions_are_the_four_bounded_inputs(env):
+    space = env.action_space
+    assert space.shape == (4,)
+    assert np.all(np.isfinite(space.low)) and np.all(np.isfinite(space.high))
+    assert np.all(space.low < space.high)
+    obs, info = env.reset(seed=1)
+    assert obs.shape == env.observation_space.shape and obs.dtype == np.float32
+    assert info["time"] == 0.0
+
+
+def test_bad_actions_are_refused_and_the_session_steps_on(env):
+    env.reset(seed=0)
+    base = env.unwrapped.initial_action
+    nan = base.copy()
+    nan[1] = np.nan
+    with pytest.raises(ValueError, match="not finite"):
+        env.step(nan)
+    high = base.copy()
+    high[0] = env.action_space.high[0] * 2 + 1
+    with pytest.raises(ValueError, match="outside the bounds"):
+        env.step(high)
+    with pytest.raises(ValueError, match="4 entries"):
+        env.step(base[:2])
+    obs, reward, terminated, truncated, info = env.step(base)
+    assert math.isfinite(reward) and not terminated
+    assert info["time"] > 0
+
+
+def test_reset_restores_the_initial_state(env):
+    env.reset(seed=0)
+    a = env.unwrapped.initial_action
+    first = [env.step(a)[0] for _ in range(2)]
+    obs0, _ = env.reset()
+    assert obs0[0] == 0.0  # at rest again
+    again = [env.step(a)[0] for _ in range(2)]
+    np.testing.assert_array_equal(first[-1], again[-1])  # the server's runs are bit for bit
