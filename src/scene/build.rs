@@ -52,11 +52,17 @@ impl Scene {
                 SolidPasses {
                     solids: setups.len(),
                     ghosts: setups.iter().map(|s| s.ghosts.len()).sum(),
-                    moving: setups.iter().any(|s| !s.body.is_static()),
+                    moving: setups
+                        .iter()
+                        .any(|s| !s.body.is_static() || s.body.undulation.is_some()),
                     free: setups.iter().any(|s| s.body.has_free_dof()),
                     no_slip: setups
                         .iter()
                         .any(|s| s.body.wall == crate::body::WallCondition::NoSlip),
+                    undulating: setups
+                        .iter()
+                        .filter(|s| s.body.undulation.is_some())
+                        .count(),
                 }
             }),
             volume_constraint: n

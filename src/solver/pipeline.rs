@@ -65,6 +65,8 @@ pub struct SolidPasses {
     pub free: bool,
     /// Some solid is no-slip (the ghost pass interpolates the fluid velocity).
     pub no_slip: bool,
+    /// Solids that undulate (spec §10): their ghosts follow the deformed midline.
+    pub undulating: usize,
 }
 
 /// A band x0 ≤ x ≤ x1 in which, after every step, the fluid velocity is relaxed towards a uniform
@@ -135,10 +137,17 @@ impl Pipeline {
                 add(
                     "ghost_kinematics",
                     EveryStage,
-                    format!(
-                        "{} ghosts placed from their solid's pose with u_j and a_j (spec 7)",
-                        g.ghosts
-                    ),
+                    if g.undulating > 0 {
+                        format!(
+                            "{} ghosts placed from their solid's pose with u_j and a_j (spec 7); {} undulating solid(s): material (s, eta) on the deformed midline, recoil-corrected (spec 10)",
+                            g.ghosts, g.undulating
+                        )
+                    } else {
+                        format!(
+                            "{} ghosts placed from their solid's pose with u_j and a_j (spec 7)",
+                            g.ghosts
+                        )
+                    },
                 );
             }
             let slip = if g.no_slip {
