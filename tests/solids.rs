@@ -114,6 +114,17 @@ position = [1.0, 0.5]
 /// forces on the fluid, integrated in the same stages).
 #[test]
 fn fluid_plus_free_body_conserve_momentum() {
+    momentum_is_conserved_with("shepard");
+}
+
+/// The same with the mirrored (per-pair) ghost pressure: the body's loads use the same pair
+/// pressures as the fluid's, so the exchange stays exact.
+#[test]
+fn fluid_plus_free_body_conserve_momentum_with_mirrored_ghosts() {
+    momentum_is_conserved_with("mirror");
+}
+
+fn momentum_is_conserved_with(ghost_pressure: &str) {
     let src = r#"
 name = "box"
 [fluid]
@@ -147,10 +158,11 @@ wall = "no_slip"
 velocity = [0.2, -0.1]
 angular_velocity = 1.0
 motion = { x = "free", y = "free", angle = "free" }
+ghost_pressure = "GHOST"
 [time]
 end = 0.02
 "#;
-    let scene = Scene::from_toml(src).unwrap();
+    let scene = Scene::from_toml(&src.replace("GHOST", ghost_pressure)).unwrap();
     let mut s = solver(&scene);
     let momentum = |s: &Solver| {
         let p = s.particles();
@@ -327,4 +339,52 @@ fn a_confined_fluid_keeps_its_volume() {
         "volume change with the constraint: {held:e}"
     );
     assert!(free.abs() > 1e-5, "volume change without it: {free:e}");
+}
+
+/// The added-mass relaxation (`[[body]] added_mass`) changes only the transient: in vacuum the
+/// relaxed acceleration converges to g within a few stages, so the fall ends at the analytic speed
+/// to within the lag, and it is exact again once converged.
+#[test]
+fn added_mass_relaxation_converges_to_the_physical_acceleration() {
+    let src = r#"
+name = "fall"
+[fluid]
+density = 1000.0
+viscosity = 0.0
+sound_speed = 20.0
+reference_velocity = 1.0
+gravity = [0.0, -9.81]
+[domain]
+min = [0.0, 0.0]
+max = [10.0, 10.0]
+[resolution]
+reference_length = 1.0
+particles = 10
+[[region]]
+shape = "rectangle"
+min = [0.0, 0.0]
+max = [1.0, 1.0]
+[[body]]
+name = "stone"
+shape = { type = "box", width = 0.5, height = 0.5 }
+position = [5.0, 9.0]
+angle = 0.3
+density = 2000.0
+added_mass = [500.0, 1000.0, 10.0]
+motion = { x = "free", y = "free", angle = "free" }
+[numerics]
+shifting = false
+[time]
+end = 0.2
+"#;
+    let scene = Scene::from_toml(src).unwrap();
+    let mut s = solver(&scene);
+    s.advance_to(0.2, |_| {}).ok();
+    let b = &s.boundary().unwrap().solids[0];
+    let t = s.time();
+    // M = 500, m_a up to 1000: the error shrinks by 2/3 or faster at every stage.
+    assert!((b.state.acc.y + 9.81).abs() < 1e-4, "{:?}", b.state.acc);
+    assert!(b.state.acc.x.abs() < 1e-4);
+    let lag = (b.state.vel.y + 9.81 * t).abs();
+    assert!(lag > 0.0 && lag < 0.05 * 9.81 * t, "speed lag {lag}");
 }

@@ -8,7 +8,7 @@ pub mod rigid;
 pub mod shape;
 pub mod undulation;
 
-pub use rigid::{BodyLoads, BodyState, Dof, Motion, RigidBody, WallCondition};
+pub use rigid::{BodyLoads, BodyState, Dof, GhostPressure, Motion, RigidBody, WallCondition};
 pub use shape::{Shape, Walls};
 pub use undulation::{Undulation, UndulationInput, UndulationState};
 

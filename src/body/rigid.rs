@@ -66,6 +66,19 @@ pub enum WallCondition {
     NoSlip,
 }
 
+/// How a solid's ghosts present the pressure to a fluid neighbour (spec §7 and a choice).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum GhostPressure {
+    /// One pressure per ghost, the Shepard sum over its fluid neighbours (spec §7).
+    #[default]
+    Shepard,
+    /// Per pair, the fluid particle's own pressure extended to the ghost,
+    /// p_ji = p_i + ρ_i (a_j − f)·r_ij: one-sided, for bodies thinner than the support (a fish's
+    /// tail), where a Shepard sum would average the pressures of both sides.
+    Mirror,
+}
+
 /// The state of a solid's centre of mass: position, angle, their rates and the accelerations of the
 /// last evaluation (the ghosts' a_j needs them, spec §7).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -149,6 +162,11 @@ pub struct RigidBody {
     pub dofs: [Dof; 3],
     /// The wall condition.
     pub wall: WallCondition,
+    /// How the ghosts' pressure is formed.
+    pub ghost_pressure: GhostPressure,
+    /// Added-mass estimate for the coupling's stability, [m_a along the body's x axis, m_a along
+    /// its y axis, I_a] (kg/m, kg/m, kg m): zero for the plain explicit coupling of spec §9.
+    pub added_mass: [Real; 3],
     /// A tangential "belt" velocity the ghosts carry without moving (a cavity lid).
     pub surface_velocity: Vector,
     /// The state at t = 0.

@@ -5,7 +5,9 @@ use serde::{Deserialize, Serialize};
 
 use super::{Scene, SceneError};
 use crate::body::BodyState;
-use crate::body::{Dof, Motion, RigidBody, Shape, SolidSetup, Undulation, WallCondition, Walls};
+use crate::body::{
+    Dof, GhostPressure, Motion, RigidBody, Shape, SolidSetup, Undulation, WallCondition, Walls,
+};
 use crate::math::{Real, Vector};
 
 /// Points per side of a NACA outline (cosine-spaced): fine enough that the polygon's distance error
@@ -32,6 +34,13 @@ pub struct BodyDecl {
     /// `free_slip` (default) or `no_slip`.
     #[serde(default = "default_wall")]
     pub wall: WallCondition,
+    /// `shepard` (default, spec §7) or `mirror` (per-pair, one-sided: thin bodies).
+    #[serde(default)]
+    pub ghost_pressure: GhostPressure,
+    /// Added-mass estimate [m_x, m_y, I] in the body's axes that relaxes the free DOFs'
+    /// accelerations for a stable explicit coupling (default none; see `Boundary::accelerate`).
+    #[serde(default)]
+    pub added_mass: [Real; 3],
     /// A velocity the surface carries without moving (a belt, a cavity lid).
     #[serde(default)]
     pub surface_velocity: [Real; 2],
@@ -439,6 +448,8 @@ impl BodyDecl {
                 inertia,
                 dofs: self.dofs(),
                 wall: self.wall,
+                ghost_pressure: self.ghost_pressure,
+                added_mass: self.added_mass,
                 surface_velocity: Vector::new(self.surface_velocity[0], self.surface_velocity[1]),
                 initial: BodyState {
                     pos: centre,
@@ -487,6 +498,16 @@ impl BodyDecl {
         fin("surface_velocity", &self.surface_velocity)?;
         fin("velocity", &self.velocity)?;
         fin("angular_velocity", &[self.angular_velocity])?;
+        if let Some(m) = self
+            .added_mass
+            .iter()
+            .find(|m| !(m.is_finite() && **m >= 0.0))
+        {
+            return Err(bad(
+                "added_mass",
+                format!("entries must be finite and >= 0 (got {m})"),
+            ));
+        }
         match &self.shape {
             ShapeDecl::Walls { min, max, sides } => {
                 fin("shape.min", min)?;

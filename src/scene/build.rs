@@ -63,6 +63,10 @@ impl Scene {
                         .iter()
                         .filter(|s| s.body.undulation.is_some())
                         .count(),
+                    mirrored: setups
+                        .iter()
+                        .filter(|s| s.body.ghost_pressure == crate::body::GhostPressure::Mirror)
+                        .count(),
                 }
             }),
             volume_constraint: n

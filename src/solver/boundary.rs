@@ -10,7 +10,7 @@ use std::ops::Range;
 use rayon::prelude::*;
 
 use crate::body::rigid::cross;
-use crate::body::{BodyLoads, BodyState, RigidBody, SolidSetup, WallCondition};
+use crate::body::{BodyLoads, BodyState, GhostPressure, RigidBody, SolidSetup, WallCondition};
 use crate::math::{Real, Vector};
 use crate::sph::ghosts::GhostLoad;
 
@@ -53,6 +53,8 @@ pub struct Boundary {
     pub acc: Vec<Vector>,
     /// Per ghost: whether its solid is no-slip.
     pub no_slip: Vec<bool>,
+    /// Per ghost: whether it mirrors each fluid neighbour's pressure ([`GhostPressure::Mirror`]).
+    pub mirror: Vec<bool>,
     /// u_j^visc of the last evaluation.
     pub visc_vel: Vec<Vector>,
     /// Whether each ghost had a fluid neighbour at the last evaluation.
@@ -84,6 +86,7 @@ impl Boundary {
             vel: Vec::new(),
             acc: Vec::new(),
             no_slip: Vec::new(),
+            mirror: Vec::new(),
             visc_vel: Vec::new(),
             active: Vec::new(),
             loads: Vec::new(),
@@ -115,6 +118,7 @@ impl Boundary {
                 b.offset.push(g - body.initial.pos);
                 b.owner.push(k as u32);
                 b.no_slip.push(body.wall == WallCondition::NoSlip);
+                b.mirror.push(body.ghost_pressure == GhostPressure::Mirror);
             }
             b.ranges.push(start..b.offset.len());
             b.moving |= !body.is_static() || deform.is_some();
@@ -231,13 +235,50 @@ impl Boundary {
     /// each solid's state.
     /// A deforming solid's moment of inertia follows its shape, I(t) = I0 J(t)/J(0), and
     /// d(Iω)/dt = T gives dω/dt = (T − İ ω)/I.
+    ///
+    /// With an added-mass estimate (m_a per body axis and I_a, [`RigidBody::added_mass`]) the
+    /// accelerations are relaxed towards the last evaluation's: a = (M a_F + m_a a_prev)/(M + m_a)
+    /// per body axis and α = (I α_T + I_a α_prev)/(I + I_a). The fixed point is the physical
+    /// a_F = f + F/M, α_T = T/I; the explicit coupling of a light or thin body (a fish's tail, whose
+    /// lateral added mass is ten times its mass) is stable once m_a exceeds the true added mass.
     pub fn accelerate(&mut self, body_force: Vector) {
         for (s, d) in self.solids.iter_mut().zip(&self.deform) {
-            let (a, mut alpha) = s.body.free_accelerations(&s.loads, body_force);
+            let (mut a, mut alpha) = s.body.free_accelerations(&s.loads, body_force);
+            let mut inertia = s.body.inertia;
             if let Some(d) = d {
                 let r = d.recoil;
-                let i = s.body.inertia * r.inertia_ratio;
-                alpha = (s.loads.torque - s.body.inertia * r.inertia_rate * s.state.omega) / i;
+                inertia = s.body.inertia * r.inertia_ratio;
+                alpha =
+                    (s.loads.torque - s.body.inertia * r.inertia_rate * s.state.omega) / inertia;
+            }
+            let [mx, my, ia] = s.body.added_mass;
+            if mx > 0.0 || my > 0.0 {
+                let m = s.body.mass;
+                let turn = s.state.angle + d.as_ref().map_or(0.0, |d| d.state.angle);
+                let (sn, cs) = turn.sin_cos();
+                let to_body = |v: Vector| Vector::new(cs * v.x + sn * v.y, -sn * v.x + cs * v.y);
+                let full = to_body(body_force + s.loads.force / m);
+                let prev = to_body(s.state.acc);
+                let rb = Vector::new(
+                    (m * full.x + mx * prev.x) / (m + mx),
+                    (m * full.y + my * prev.y) / (m + my),
+                );
+                let world = Vector::new(cs * rb.x - sn * rb.y, sn * rb.x + cs * rb.y);
+                a = Vector::new(
+                    if s.body.dofs[0].is_free() {
+                        world.x
+                    } else {
+                        0.0
+                    },
+                    if s.body.dofs[1].is_free() {
+                        world.y
+                    } else {
+                        0.0
+                    },
+                );
+            }
+            if ia > 0.0 && s.body.dofs[2].is_free() {
+                alpha = (inertia * alpha + ia * s.state.alpha) / (inertia + ia);
             }
             for k in 0..3 {
                 if s.body.dofs[k].is_free() {

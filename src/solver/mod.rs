@@ -841,6 +841,8 @@ impl Solver {
                     pressure: pf,
                     acc: &b.acc,
                     no_slip: &b.no_slip,
+                    mirror: &b.mirror,
+                    body_force,
                     n_fluid: nf,
                 },
                 GhostValues {
@@ -912,11 +914,15 @@ impl Solver {
             work.surface_lambda.copy_from_slice(&work.renorm.lambda);
             lap(&mut stats.free_surface_seconds);
         }
-        let (ghost_visc_vel, ghost_no_slip, ghost_acc): (&[Vector], &[bool], &[Vector]) =
-            match boundary.as_ref() {
-                Some(b) => (&b.visc_vel, &b.no_slip, &b.acc),
-                None => (&[], &[], &[]),
-            };
+        let (ghost_visc_vel, ghost_no_slip, ghost_acc, ghost_mirror): (
+            &[Vector],
+            &[bool],
+            &[Vector],
+            &[bool],
+        ) = match boundary.as_ref() {
+            Some(b) => (&b.visc_vel, &b.no_slip, &b.acc, &b.mirror),
+            None => (&[], &[], &[], &[]),
+        };
         let input = RateInputs {
             pos,
             vel,
@@ -928,6 +934,7 @@ impl Solver {
             ghost_visc_vel,
             ghost_no_slip,
             ghost_acc,
+            ghost_mirror,
             ghost_delta_rho: &work.ghost_delta_rho,
             ghost_delta_grad: &work.ghost_delta_grad,
             ghost_pair_floor: ghost_floor,
@@ -959,6 +966,8 @@ impl Solver {
                         pressure: &work.pressure,
                         acc: &b.acc,
                         no_slip: &b.no_slip,
+                        mirror: &b.mirror,
+                        body_force,
                         n_fluid: nf,
                     },
                     &work.volume,

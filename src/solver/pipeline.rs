@@ -67,6 +67,8 @@ pub struct SolidPasses {
     pub no_slip: bool,
     /// Solids that undulate (spec §10): their ghosts follow the deformed midline.
     pub undulating: usize,
+    /// Solids whose ghosts mirror each fluid neighbour's pressure (`ghost_pressure = "mirror"`).
+    pub mirrored: usize,
 }
 
 /// A band x0 ≤ x ≤ x1 in which, after every step, the fluid velocity is relaxed towards a uniform
@@ -158,9 +160,16 @@ impl Pipeline {
             add(
                 "ghost_pressure",
                 EveryStage,
-                format!(
-                    "Shepard p_j = sum [p_i + rho_i (a_j - f) . r_ij] W / sum W, rho_j = rho0 + (p_j - p_b)/c0^2{slip} (spec 7)"
-                ),
+                if g.mirrored > 0 {
+                    format!(
+                        "Shepard p_j = sum [p_i + rho_i (a_j - f) . r_ij] W / sum W, rho_j = rho0 + (p_j - p_b)/c0^2{slip} (spec 7); {} solid(s) mirror per pair, p_ji = p_i + rho_i (a_j - f) . r_ij (thin bodies, a choice)",
+                        g.mirrored
+                    )
+                } else {
+                    format!(
+                        "Shepard p_j = sum [p_i + rho_i (a_j - f) . r_ij] W / sum W, rho_j = rho0 + (p_j - p_b)/c0^2{slip} (spec 7)"
+                    )
+                },
             );
         }
         if self.renormalisation {

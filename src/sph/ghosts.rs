@@ -30,8 +30,20 @@ pub struct GhostInputs<'a> {
     pub acc: &'a [Vector],
     /// Whether each ghost's solid is no-slip.
     pub no_slip: &'a [bool],
+    /// Whether each ghost mirrors its fluid neighbours' pressures (one per ghost, or empty: none).
+    pub mirror: &'a [bool],
+    /// The body force f per unit mass.
+    pub body_force: Vector,
     /// Number of fluid particles.
     pub n_fluid: usize,
+}
+
+/// The pressure a mirroring ghost j shows fluid particle i (a choice, ARCHITECTURE "The undulating
+/// fish"): p_ji = p_i + ρ_i (a_j − f)·r_ij, the term of the Shepard sum of spec §7 for this one
+/// neighbour, so each side of a thin body sees its own pressure.
+#[inline(always)]
+pub fn mirrored_pressure(p_i: Real, rho_i: Real, a_j: Vector, f: Vector, r_ji: Vector) -> Real {
+    p_i - rho_i * (a_j - f).dot(&r_ji)
 }
 
 /// Per-ghost values the fluid passes read.
@@ -241,6 +253,8 @@ pub fn ghost_loads<M: Metric>(
             let j = nf + g;
             let rj = input.pos[j];
             let (p_j, v_j) = (all_pressure[j], volume[j]);
+            let mirror = input.mirror.get(g).copied().unwrap_or(false);
+            let (a_j, f) = (input.acc[g], input.body_force);
             let viscous = viscosity && input.no_slip[g];
             let mut press = Vector::zeros();
             let mut visc = Vector::zeros();
@@ -257,7 +271,13 @@ pub fn ghost_loads<M: Metric>(
                     pairs += 1;
                     let grad_w = r_ji * kernel.neg_derivative_over_r(r2.sqrt());
                     let vv = volume[i] * v_j;
-                    press += grad_w * ((all_pressure[i] + p_j).max(pair_floor) * vv);
+                    let p_i = all_pressure[i];
+                    let p_ji = if mirror {
+                        mirrored_pressure(p_i, input.rho[i], a_j, f, r_ji)
+                    } else {
+                        p_j
+                    };
+                    press += grad_w * ((p_i + p_ji).max(pair_floor) * vv);
                     if viscous {
                         let u_ji = visc_vel[g] - input.vel[i];
                         visc += grad_w * (viscous_pi(u_ji, r_ji, r2, eps_h2) * vv);
@@ -277,6 +297,23 @@ pub fn ghost_loads<M: Metric>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_mirrored_ghost_continues_the_hydrostatic_law_and_the_acceleration() {
+        // Fluid at depth 0.3 below the surface of still water (g = 9.81, ρ = 1000); a ghost 0.05
+        // below it sees p_i + ρ g 0.05.
+        let (rho, g) = (1000.0, 9.81);
+        let f = Vector::new(0.0, -g);
+        let p_i = rho * g * 0.3;
+        let r_ji = Vector::new(0.02, -0.05);
+        let p = mirrored_pressure(p_i, rho, Vector::zeros(), f, r_ji);
+        assert!((p - rho * g * 0.35).abs() < 1e-9);
+        // A wall accelerating away from the fluid (a_j along +x, the fluid on its −x side) pulls:
+        // p_ji − p_i = −ρ a·r_ji < 0.
+        let a = Vector::new(2.0, 0.0);
+        let p = mirrored_pressure(0.0, rho, a, Vector::zeros(), Vector::new(0.04, 0.0));
+        assert!((p + rho * 2.0 * 0.04).abs() < 1e-9 && p < 0.0);
+    }
     use crate::sph::neighbors::{OpenMetric, SearchBox};
 
     /// Fluid on a lattice above y = 0 and ghosts below: the combined position array and its list.
@@ -350,6 +387,8 @@ mod tests {
                 pressure,
                 acc: &vec![ghost_acc; ng],
                 no_slip: &vec![no_slip; ng],
+                mirror: &[],
+                body_force,
                 n_fluid: nf,
             },
             GhostValues {

@@ -50,6 +50,8 @@ pub struct RateInputs<'a> {
     pub ghost_no_slip: &'a [bool],
     /// Per ghost: its acceleration a_j (the ghost pressure's extension gradient, spec §7).
     pub ghost_acc: &'a [Vector],
+    /// Per ghost: whether it mirrors each fluid neighbour's pressure (empty: none does).
+    pub ghost_mirror: &'a [bool],
     /// Per ghost, with the gradient correction: ρ^δ_j and ⟨∇ρ⟩^δ_j of
     /// [`super::ghosts::ghost_density_extension`] (empty without it).
     pub ghost_delta_rho: &'a [Real],
@@ -95,6 +97,7 @@ pub fn fluid_rates<M: Metric>(
         ghost_visc_vel,
         ghost_no_slip,
         ghost_acc,
+        ghost_mirror,
         ghost_delta_rho,
         ghost_delta_grad,
         ghost_pair_floor,
@@ -153,7 +156,13 @@ pub fn fluid_rates<M: Metric>(
                     diff += diffusion_term(psi_ij, f, v_j);
                 }
                 if ghost {
-                    press += grad_w * ((p_i + pressure[j]).max(ghost_pair_floor) * v_j);
+                    let g = j - nf;
+                    let p_j = if ghost_mirror.get(g).copied().unwrap_or(false) {
+                        super::ghosts::mirrored_pressure(p_i, rho_i, ghost_acc[g], body, r_ji)
+                    } else {
+                        pressure[j]
+                    };
+                    press += grad_w * ((p_i + p_j).max(ghost_pair_floor) * v_j);
                     if terms.viscosity && ghost_no_slip[j - nf] {
                         let u_visc = ghost_visc_vel[j - nf] - ui;
                         visc += grad_w * (viscous_pi(u_visc, r_ji, r2, eps_h2) * v_j);
@@ -236,6 +245,7 @@ mod tests {
             ghost_visc_vel: &[],
             ghost_no_slip: &[],
             ghost_acc: &[],
+            ghost_mirror: &[],
             ghost_delta_rho: &[],
             ghost_delta_grad: &[],
             ghost_pair_floor: Real::NEG_INFINITY,
@@ -302,6 +312,7 @@ mod tests {
             ghost_visc_vel: &[],
             ghost_no_slip: &[],
             ghost_acc: &[],
+            ghost_mirror: &[],
             ghost_delta_rho: &[],
             ghost_delta_grad: &[],
             ghost_pair_floor: Real::NEG_INFINITY,
