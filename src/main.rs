@@ -43,7 +43,7 @@ enum Command {
     /// Run a validation case and compare it with its reference.
     Validate {
         /// Case name (`sph-cosim scenes` lists them): taylor_green, elliptical_drop, hydrostatic,
-        /// dam_break, cavity, floating_body, cylinder_re100.
+        /// dam_break, cavity, floating_body, cylinder_re100, fish_free, fish_tethered.
         case: String,
         #[command(flatten)]
         options: SceneOptions,

@@ -2,5 +2,6 @@
 //! and its wall time.
 
 pub mod cylinder;
+pub mod fish;
 pub mod solid_cases;
 pub mod validation;

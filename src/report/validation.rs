@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use super::{cylinder, solid_cases};
+use super::{cylinder, fish, solid_cases};
 use crate::math::{Real, Vector, PI};
 use crate::scene::{Region, Scene, SceneError};
 use crate::solver::{Integrator, Solver, SolverError, StepError};
@@ -39,6 +39,14 @@ pub const CASES: &[(&str, &str)] = &[
     (
         "cylinder_re100",
         "cylinder at Re 100: Cd 1.350, Cl amplitude 0.339, St 0.164 (Liu, Zheng & Sung 1998, J. Comput. Phys. 139:35)",
+    ),
+    (
+        "fish_free",
+        "self-propelled undulating NACA0012 (spec 10, saithe kinematics): periodic cruise, slip ratio and Strouhal number against the published range (README)",
+    ),
+    (
+        "fish_tethered",
+        "undulating NACA0012 held in a uniform stream: mean thrust and power coefficients",
     ),
 ];
 
@@ -161,6 +169,24 @@ pub fn run_case(
             solid_cases::floating_body(&scene, &mut solver, &mut progress, &mut metrics)?
         }
         "cylinder_re100" => cylinder::cylinder(&scene, &mut solver, &mut progress, &mut metrics)?,
+        "fish_tethered" => fish::fish_tethered(&scene, &mut solver, &mut progress, &mut metrics)?,
+        "fish_free" => {
+            let u = fish::fish_free(&scene, &mut solver, &mut progress, &mut metrics)?;
+            // The same case at 2/3 of the resolution: the change of the cruise speed between the
+            // two (`speed_change_per_resolution`).
+            let coarse = ((scene.resolution.particles as Real) * 2.0 / 3.0)
+                .round()
+                .max(8.0) as u32;
+            let mut o = options.clone();
+            o.resolution = Some(coarse);
+            let cs = Scene::load(name, &o.scene_overrides())?;
+            let mut csolver = Solver::new(cs.solver_config(), cs.particles())?;
+            let mut cm = BTreeMap::new();
+            let uc = fish::fish_free(&cs, &mut csolver, &mut progress, &mut cm)?;
+            metrics.insert("coarse_resolution".into(), coarse as Real);
+            metrics.insert("coarse_cruise_speed".into(), uc);
+            metrics.insert("speed_change_per_resolution".into(), ((u - uc) / u).abs());
+        }
         _ => {
             let end = match name {
                 "taylor_green" => 1.0,

@@ -466,6 +466,14 @@ pub const BUILTIN_SCENES: &[BuiltinScene] = &[
         name: "fish_control",
         source: include_str!("../../cases/fish_control.toml"),
     },
+    BuiltinScene {
+        name: "fish_free",
+        source: include_str!("../../cases/fish_free.toml"),
+    },
+    BuiltinScene {
+        name: "fish_tethered",
+        source: include_str!("../../cases/fish_tethered.toml"),
+    },
 ];
 
 /// The TOML source of a built-in scene.

@@ -211,6 +211,8 @@ pub struct Swimming {
     pub thrust: Real,
     /// The phase φ mod 2π.
     pub phase: Real,
+    /// The phase φ itself (it grows by 2π a period).
+    pub phase_total: Real,
     /// The heading e (unit, from the tail to the head).
     pub heading: Vector,
     /// The inputs' current (ramped) values: amplitude, frequency, wavelength, bias.
@@ -546,6 +548,7 @@ impl Solver {
         Some(Swimming {
             thrust: s.loads.force.dot(&e),
             phase: d.phase(t).rem_euclid(2.0 * crate::math::PI),
+            phase_total: d.phase(t),
             heading: e,
             inputs: d.undulation.inputs(&d.state.undulation, t),
             propulsion: d.state.propulsion,

@@ -66,3 +66,35 @@ def test_reset_restores_the_initial_state(env):
     assert obs0[0] == 0.0  # at rest again
     again = [env.step(a)[0] for _ in range(2)]
     np.testing.assert_array_equal(first[-1], again[-1])  # the server's runs are bit for bit
+
+
+def _run_example(server, name, *args):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[1] / "examples" / name
+    return subprocess.run(
+        [sys.executable, str(example), "--address", server.address, *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_the_pi_example_runs_and_plots(server, tmp_path):
+    png = tmp_path / "pi.png"
+    out = _run_example(server, "fish_pi_speed.py", "--resolution", "12", "--periods", "0.5", "--png", str(png))
+    assert out.returncode == 0, out.stderr
+    assert "final speed" in out.stdout
+    assert png.stat().st_size > 1000
+
+
+def test_the_sweep_example_runs_and_plots(server, tmp_path):
+    png = tmp_path / "sweep.png"
+    out = _run_example(
+        server, "fish_frequency_sweep.py", "--resolution", "12", "--frequencies", "0.8,1.2", "--periods", "0.5", "--png", str(png)
+    )
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.count("f = ") == 2
+    assert png.stat().st_size > 1000

@@ -1,0 +1,165 @@
+//! The swimming validation cases (spec §10, issue 5): `fish_free`, the saithe foil swimming from
+//! rest with its surge free, and `fish_tethered`, the same foil held in a uniform stream.
+//!
+//! Both are measured over whole undulation periods, from the phase the solver integrates: a period
+//! is the time between two passes of φ through 2π k.
+
+use crate::math::Real;
+use crate::scene::Scene;
+use crate::solver::{Solver, StepError};
+
+use super::solid_cases::Metrics;
+
+/// Samples per undulation period.
+const SAMPLES_PER_PERIOD: usize = 40;
+
+/// Per complete period: its mean surge speed (along the heading), mean force along the heading
+/// and mean power.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PeriodMean {
+    /// ⟨V·e⟩.
+    pub speed: Real,
+    /// ⟨F·e⟩.
+    pub thrust: Real,
+    /// ⟨P⟩.
+    pub power: Real,
+}
+
+/// Runs `solver` to the scene's end and returns the means over each complete period of solid 0
+/// (which must undulate).
+pub fn period_means(
+    scene: &Scene,
+    solver: &mut Solver,
+    progress: &mut (impl FnMut(&Solver, Real) + Send),
+) -> Result<Vec<PeriodMean>, StepError> {
+    let end = scene.time.end;
+    let frequency = scene
+        .body
+        .first()
+        .and_then(|b| b.undulation.as_ref())
+        .map_or(1.0, |u| u.frequency);
+    let samples = ((end * frequency).ceil() as usize).max(1) * SAMPLES_PER_PERIOD;
+    let mut out = Vec::new();
+    let (mut cycle, mut sum, mut n) = (None::<Real>, PeriodMean::default(), 0usize);
+    super::solid_cases::run_sampled(solver, end, samples, progress, |s| {
+        let (Some(w), Some(b)) = (s.swimming(0), s.boundary()) else {
+            return;
+        };
+        let st = &b.solids[0];
+        let k = (w.phase_total / (2.0 * crate::math::PI)).floor();
+        match cycle {
+            Some(c) if k > c => {
+                if n > 0 {
+                    let m = n as Real;
+                    out.push(PeriodMean {
+                        speed: sum.speed / m,
+                        thrust: sum.thrust / m,
+                        power: sum.power / m,
+                    });
+                }
+                sum = PeriodMean::default();
+                n = 0;
+                cycle = Some(k);
+            }
+            None => cycle = Some(k),
+            _ => {}
+        }
+        sum.speed += st.state.vel.dot(&w.heading);
+        sum.thrust += w.thrust;
+        sum.power += st.loads.power;
+        n += 1;
+    })?;
+    // The first period began before the first sample: drop it.
+    if !out.is_empty() {
+        out.remove(0);
+    }
+    Ok(out)
+}
+
+/// The swimming constants of solid 0: (L, f, λ L, h_max L).
+fn kinematics(scene: &Scene) -> (Real, Real, Real, Real) {
+    let b = scene.body.first();
+    let length = b.map_or(1.0, |b| match &b.shape {
+        crate::scene::ShapeDecl::Naca { chord, .. } => *chord,
+        _ => 1.0,
+    });
+    let u = b.and_then(|b| b.undulation.as_ref());
+    let f = u.map_or(1.0, |u| u.frequency);
+    let lam = u.map_or(1.0, |u| u.wavelength) * length;
+    let amp = u.map_or(0.0, |u| u.amplitude) * length;
+    (length, f, lam, amp)
+}
+
+/// `fish_free` at one resolution: `cruise_speed` (mean surge speed over the last complete period,
+/// m/s) and `cruise_speed_body_lengths` (L/s), `slip_ratio` = U/(λ f), `strouhal` = f A/U with the
+/// tail's peak-to-peak excursion A = 2 h_max, `reynolds` = U L/ν, and `period_speed_change`, the
+/// relative change of the period mean over the last period (small once the cruise is periodic).
+pub fn fish_free(
+    scene: &Scene,
+    solver: &mut Solver,
+    progress: &mut (impl FnMut(&Solver, Real) + Send),
+    metrics: &mut Metrics,
+) -> Result<Real, StepError> {
+    let periods = period_means(scene, solver, progress)?;
+    let (length, f, lam, amp) = kinematics(scene);
+    let last = periods.last().copied().unwrap_or_default();
+    let prev = periods
+        .len()
+        .checked_sub(2)
+        .and_then(|k| periods.get(k))
+        .copied()
+        .unwrap_or_default();
+    let u = last.speed;
+    metrics.insert("cruise_speed".into(), u);
+    metrics.insert("cruise_speed_body_lengths".into(), u / length);
+    metrics.insert("slip_ratio".into(), u / (lam * f));
+    metrics.insert(
+        "strouhal".into(),
+        if u > 0.0 {
+            f * 2.0 * amp / u
+        } else {
+            Real::NAN
+        },
+    );
+    metrics.insert("reynolds".into(), u * length / scene.fluid.viscosity);
+    metrics.insert("period_speed_change".into(), ((u - prev.speed) / u).abs());
+    metrics.insert("complete_periods".into(), periods.len() as Real);
+    metrics.insert("mean_power_last_period".into(), last.power);
+    for (k, p) in periods.iter().enumerate() {
+        metrics.insert(format!("period_{k:02}_speed"), p.speed);
+    }
+    metrics.insert(
+        "max_density_deviation".into(),
+        solver.diagnostics().max_density_deviation,
+    );
+    Ok(u)
+}
+
+/// `fish_tethered`: the foil held in the stream U∞ of the scene's `[stream]`; over the last
+/// complete period, `ct_mean` = ⟨F·e⟩/(½ ρ U∞² L) (net thrust: positive when the foil pulls
+/// upstream) and `cp_mean` = ⟨P⟩/(½ ρ U∞³ L).
+pub fn fish_tethered(
+    scene: &Scene,
+    solver: &mut Solver,
+    progress: &mut (impl FnMut(&Solver, Real) + Send),
+    metrics: &mut Metrics,
+) -> Result<(), StepError> {
+    let periods = period_means(scene, solver, progress)?;
+    let (length, _, _, _) = kinematics(scene);
+    let u = scene.stream.as_ref().map_or(1.0, |s| {
+        (s.velocity[0] * s.velocity[0] + s.velocity[1] * s.velocity[1]).sqrt()
+    });
+    let q = 0.5 * scene.fluid.density * u * u * length;
+    let last = periods.last().copied().unwrap_or_default();
+    metrics.insert("ct_mean".into(), last.thrust / q);
+    metrics.insert("cp_mean".into(), last.power / (q * u));
+    metrics.insert("complete_periods".into(), periods.len() as Real);
+    for (k, p) in periods.iter().enumerate() {
+        metrics.insert(format!("period_{k:02}_ct"), p.thrust / q);
+    }
+    metrics.insert(
+        "max_density_deviation".into(),
+        solver.diagnostics().max_density_deviation,
+    );
+    Ok(())
+}
