@@ -11,6 +11,8 @@ use sph_cosim::report::validation::{run_case, ValidationOptions, ValidationRepor
 use sph_cosim::scene::{Scene, BUILTIN_SCENES};
 use sph_cosim::solver::{Integrator, Solver};
 
+mod swim;
+
 #[derive(Parser)]
 #[command(
     name = "sph-cosim",
@@ -53,6 +55,14 @@ enum Command {
     },
     /// List the built-in scenes and validation cases.
     Scenes,
+    /// The swimming demo: a PI controller holds a fish's speed by its frequency; summary and a PNG
+    /// of the vorticity.
+    Swim {
+        #[command(flatten)]
+        args: swim::SwimArgs,
+        #[command(flatten)]
+        options: SceneOptions,
+    },
     /// Serve the co-simulation gRPC API (sph_cosim.v1.CoSimulation, health, reflection).
     Serve(ServeArgs),
 }
@@ -411,6 +421,14 @@ fn main() -> Result<()> {
             Ok(())
         }
         Command::Serve(args) => serve(args),
+        Command::Swim { args, options } => {
+            let mut progress = Progress::new();
+            let r = swim::swim(args, options.validation()?, |s, end| {
+                progress.update(s, end)
+            });
+            progress.finish();
+            r
+        }
         Command::Scenes => {
             println!("built-in scenes:");
             for s in BUILTIN_SCENES {

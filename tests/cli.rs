@@ -230,3 +230,31 @@ fn serve_defaults_to_loopback_and_checks_its_token_file() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("/no/such/file"), "{}", stderr(&o));
 }
+
+/// `swim`: the demo runs its controller, prints the summary with the cruise speed and writes a PNG.
+#[test]
+fn the_swimming_demo_prints_a_summary_and_writes_a_picture() {
+    let dir = std::env::temp_dir().join(format!("sph-cosim-swim-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let png = dir.join("fish.png");
+    let o = sph(&[
+        "swim",
+        "--resolution",
+        "12",
+        "--periods",
+        "0.3",
+        "--png",
+        png.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.contains("cruise speed"), "{out}");
+    assert!(out.contains("wall time"), "{out}");
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    // A scene without an undulating body is refused with a clear message.
+    let o = sph(&["swim", "--scene", "taylor_green", "--periods", "0.1"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("no undulating"), "{}", stderr(&o));
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -3,5 +3,6 @@
 
 pub mod cylinder;
 pub mod fish;
+pub mod picture;
 pub mod solid_cases;
 pub mod validation;
