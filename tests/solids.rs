@@ -196,11 +196,7 @@ end = 0.02
     assert!((b.state.pos - Vector::new(0.5, 0.5)).norm() > 1e-4);
 }
 
-/// Far from any fluid, a free body falls as in vacuum: y = y0 − g t²/2, v = −g t (RK4 is exact for
-/// this polynomial motion).
-#[test]
-fn rigid_free_fall_in_vacuum_matches_the_analytic_solution() {
-    let src = r#"
+const FALL: &str = r#"
 name = "fall"
 [fluid]
 density = 1000.0
@@ -223,13 +219,24 @@ name = "stone"
 shape = { type = "box", width = 0.5, height = 0.5 }
 position = [5.0, 9.0]
 density = 2000.0
+EXTRA
 motion = { x = "free", y = "free", angle = "free" }
 [numerics]
 shifting = false
 [time]
 end = 0.2
 "#;
-    let scene = Scene::from_toml(src).unwrap();
+
+/// The falling stone of the two vacuum tests, with `extra` body lines.
+fn fall_scene(extra: &str) -> Scene {
+    Scene::from_toml(&FALL.replace("EXTRA", extra)).unwrap()
+}
+
+/// Far from any fluid, a free body falls as in vacuum: y = y0 − g t²/2, v = −g t (RK4 is exact for
+/// this polynomial motion).
+#[test]
+fn rigid_free_fall_in_vacuum_matches_the_analytic_solution() {
+    let scene = fall_scene("");
     let mut s = solver(&scene);
     s.advance_to(0.2, |_| {}).ok();
     let b = &s.boundary().unwrap().solids[0];
@@ -346,38 +353,7 @@ fn a_confined_fluid_keeps_its_volume() {
 /// to within the lag, and it is exact again once converged.
 #[test]
 fn added_mass_relaxation_converges_to_the_physical_acceleration() {
-    let src = r#"
-name = "fall"
-[fluid]
-density = 1000.0
-viscosity = 0.0
-sound_speed = 20.0
-reference_velocity = 1.0
-gravity = [0.0, -9.81]
-[domain]
-min = [0.0, 0.0]
-max = [10.0, 10.0]
-[resolution]
-reference_length = 1.0
-particles = 10
-[[region]]
-shape = "rectangle"
-min = [0.0, 0.0]
-max = [1.0, 1.0]
-[[body]]
-name = "stone"
-shape = { type = "box", width = 0.5, height = 0.5 }
-position = [5.0, 9.0]
-angle = 0.3
-density = 2000.0
-added_mass = [500.0, 1000.0, 10.0]
-motion = { x = "free", y = "free", angle = "free" }
-[numerics]
-shifting = false
-[time]
-end = 0.2
-"#;
-    let scene = Scene::from_toml(src).unwrap();
+    let scene = fall_scene("angle = 0.3\nadded_mass = [500.0, 1000.0, 10.0]");
     let mut s = solver(&scene);
     s.advance_to(0.2, |_| {}).ok();
     let b = &s.boundary().unwrap().solids[0];
