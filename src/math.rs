@@ -22,6 +22,46 @@ pub fn max_norm(v: &[Vector]) -> Real {
         .sqrt()
 }
 
+/// A plane rotation R(θ), kept as (sin θ, cos θ).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rotation {
+    sin: Real,
+    cos: Real,
+}
+
+impl Rotation {
+    /// R(θ).
+    #[inline]
+    pub fn new(angle: Real) -> Self {
+        let (sin, cos) = angle.sin_cos();
+        Self { sin, cos }
+    }
+
+    /// R(θ) v.
+    #[inline(always)]
+    pub fn apply(&self, v: Vector) -> Vector {
+        Vector::new(
+            self.cos * v.x - self.sin * v.y,
+            self.sin * v.x + self.cos * v.y,
+        )
+    }
+
+    /// R(−θ) v (world to body frame).
+    #[inline(always)]
+    pub fn apply_inverse(&self, v: Vector) -> Vector {
+        Vector::new(
+            self.cos * v.x + self.sin * v.y,
+            -self.sin * v.x + self.cos * v.y,
+        )
+    }
+}
+
+/// ẑ × v = (−v_y, v_x): the velocity of a point at arm v turning at unit rate.
+#[inline(always)]
+pub fn perp(v: Vector) -> Vector {
+    Vector::new(-v.y, v.x)
+}
+
 /// The zero vector.
 #[inline]
 pub fn zero() -> Vector {

@@ -5,7 +5,7 @@
 //! Body frame: the shape's reference point is the origin. A NACA profile has its leading edge at the
 //! origin and its chord along +x.
 
-use crate::math::{Real, Vector, PI};
+use crate::math::{Real, Rotation, Vector, PI};
 
 /// The fluid keeps this far from a solid's surface, in units of Δx (spec §7: Δx/2); the lattice
 /// points closer than that (outside the solid) are ghosts.
@@ -176,12 +176,9 @@ impl Shape {
         angle: Real,
         depth: Real,
     ) -> Vec<Vector> {
-        let (c, s) = (angle.cos(), angle.sin());
-        let to_body = |p: Vector| {
-            let d = p - position;
-            Vector::new(c * d.x + s * d.y, -s * d.x + c * d.y)
-        };
-        let to_world = |q: Vector| position + Vector::new(c * q.x - s * q.y, s * q.x + c * q.y);
+        let rot = Rotation::new(angle);
+        let to_body = |p: Vector| rot.apply_inverse(p - position);
+        let to_world = |q: Vector| position + rot.apply(q);
         let (centre, half) = self.bounds();
         let reach = half.norm();
         let mid = to_world(centre);

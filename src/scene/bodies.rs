@@ -8,7 +8,7 @@ use crate::body::BodyState;
 use crate::body::{
     Dof, GhostPressure, Motion, RigidBody, Shape, SolidSetup, Undulation, WallCondition, Walls,
 };
-use crate::math::{Real, Vector};
+use crate::math::{Real, Rotation, Vector};
 
 /// Points per side of a NACA outline (cosine-spaced): fine enough that the polygon's distance error
 /// is far below Δx at any usable resolution.
@@ -341,11 +341,7 @@ impl Placed {
                 shape,
                 origin,
                 angle,
-            } => {
-                let (c, s) = (angle.cos(), angle.sin());
-                let d = p - origin;
-                shape.signed_distance(Vector::new(c * d.x + s * d.y, -s * d.x + c * d.y))
-            }
+            } => shape.signed_distance(Rotation::new(*angle).apply_inverse(p - origin)),
             Placed::Walls(w) => w.clearance(p),
         }
     }
@@ -427,9 +423,8 @@ impl BodyDecl {
                 origin,
                 angle,
             } => {
-                let (c, s) = (angle.cos(), angle.sin());
                 let cb = shape.centroid();
-                let centre = origin + Vector::new(c * cb.x - s * cb.y, s * cb.x + c * cb.y);
+                let centre = origin + Rotation::new(*angle).apply(cb);
                 if let (Some(u), Shape::Naca { chord, .. }) = (&self.undulation, shape) {
                     undulation = Some(u.undulation(*chord, -cb));
                 }

@@ -11,7 +11,7 @@ use rayon::prelude::*;
 
 use crate::body::rigid::cross;
 use crate::body::{BodyLoads, BodyState, GhostPressure, RigidBody, SolidSetup, WallCondition};
-use crate::math::{Real, Vector};
+use crate::math::{perp, Real, Rotation, Vector};
 use crate::sph::ghosts::GhostLoad;
 
 use super::deformation::{Deformation, DeformationState};
@@ -101,14 +101,11 @@ impl Boundary {
             let deform = body.undulation.map(|u| {
                 // Material coordinates (s, η): body frame from the head. The centre of mass of a
                 // deforming solid is its ghosts' centroid (equal ghost masses, see deformation.rs).
-                let (sn, cs) = body.initial.angle.sin_cos();
+                let rot = Rotation::new(body.initial.angle);
                 let material: Vec<Vector> = s
                     .ghosts
                     .iter()
-                    .map(|g| {
-                        let d = g - body.initial.pos;
-                        Vector::new(cs * d.x + sn * d.y, -sn * d.x + cs * d.y) - u.head
-                    })
+                    .map(|g| rot.apply_inverse(g - body.initial.pos) - u.head)
                     .collect();
                 let n = s.ghosts.len().max(1) as Real;
                 body.initial.pos = s.ghosts.iter().sum::<Vector>() / n;
@@ -124,7 +121,6 @@ impl Boundary {
             b.moving |= !body.is_static() || deform.is_some();
             b.free |= body.has_free_dof();
             b.deform.push(deform);
-            let body = body;
             b.solids.push(SolidState {
                 state: body.initial,
                 start: body.initial,
@@ -188,21 +184,15 @@ impl Boundary {
                 let st = &s.state;
                 if let Some(d) = &deform[k] {
                     let m = d.motion(g - ranges[k].start);
-                    let (sn, cs) = st.angle.sin_cos();
-                    let rot = |v: Vector| Vector::new(cs * v.x - sn * v.y, sn * v.x + cs * v.y);
-                    let arm = rot(m.pos);
-                    let w = rot(m.vel);
+                    let rot = Rotation::new(st.angle);
+                    let arm = rot.apply(m.pos);
+                    let w = rot.apply(m.vel);
                     *x = st.pos + arm;
                     *u = st.point_velocity(arm) + w;
-                    *a = st.point_acceleration(arm)
-                        + 2.0 * st.omega * Vector::new(-w.y, w.x)
-                        + rot(m.acc);
+                    *a = st.point_acceleration(arm) + 2.0 * st.omega * perp(w) + rot.apply(m.acc);
                     return;
                 }
-                let turn = st.angle - s.body.initial.angle;
-                let (c, sn) = (turn.cos(), turn.sin());
-                let d = offset[g];
-                let arm = Vector::new(c * d.x - sn * d.y, sn * d.x + c * d.y);
+                let arm = Rotation::new(st.angle - s.body.initial.angle).apply(offset[g]);
                 *x = st.pos + arm;
                 *u = st.point_velocity(arm) + s.body.surface_velocity;
                 *a = st.point_acceleration(arm);
@@ -254,28 +244,14 @@ impl Boundary {
             let [mx, my, ia] = s.body.added_mass;
             if mx > 0.0 || my > 0.0 {
                 let m = s.body.mass;
-                let turn = s.state.angle + d.as_ref().map_or(0.0, |d| d.state.angle);
-                let (sn, cs) = turn.sin_cos();
-                let to_body = |v: Vector| Vector::new(cs * v.x + sn * v.y, -sn * v.x + cs * v.y);
-                let full = to_body(body_force + s.loads.force / m);
-                let prev = to_body(s.state.acc);
-                let rb = Vector::new(
+                let rot = Rotation::new(s.state.angle + d.as_ref().map_or(0.0, |d| d.state.angle));
+                let full = rot.apply_inverse(body_force + s.loads.force / m);
+                let prev = rot.apply_inverse(s.state.acc);
+                // Only the free components are written below.
+                a = rot.apply(Vector::new(
                     (m * full.x + mx * prev.x) / (m + mx),
                     (m * full.y + my * prev.y) / (m + my),
-                );
-                let world = Vector::new(cs * rb.x - sn * rb.y, sn * rb.x + cs * rb.y);
-                a = Vector::new(
-                    if s.body.dofs[0].is_free() {
-                        world.x
-                    } else {
-                        0.0
-                    },
-                    if s.body.dofs[1].is_free() {
-                        world.y
-                    } else {
-                        0.0
-                    },
-                );
+                ));
             }
             if ia > 0.0 && s.body.dofs[2].is_free() {
                 alpha = (inertia * alpha + ia * s.state.alpha) / (inertia + ia);

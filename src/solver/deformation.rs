@@ -16,7 +16,7 @@
 use crate::body::rigid::cross;
 use crate::body::undulation::{Midline, PointMotion};
 use crate::body::{Undulation, UndulationInput, UndulationState};
-use crate::math::{Real, Vector, PI};
+use crate::math::{perp, Real, Rotation, Vector, PI};
 
 /// What a deformation carries from step to step (saved with the solver state).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -170,14 +170,12 @@ impl Deformation {
         } else {
             (0.0, 0.0)
         };
-        let (sn, cs) = self.state.angle.sin_cos();
-        let rot = |v: Vector| Vector::new(cs * v.x - sn * v.y, sn * v.x + cs * v.y);
-        let perp = |v: Vector| Vector::new(-v.y, v.x);
+        let rot = Rotation::new(self.state.angle);
         for m in &mut self.motion {
             let (q, u, a) = (m.pos, m.vel, m.acc);
-            m.pos = rot(q);
-            m.vel = rot(u + omega * perp(q));
-            m.acc = rot(a + 2.0 * omega * perp(u) + alpha * perp(q) - omega * omega * q);
+            m.pos = rot.apply(q);
+            m.vel = rot.apply(u + omega * perp(q));
+            m.acc = rot.apply(a + 2.0 * omega * perp(u) + alpha * perp(q) - omega * omega * q);
         }
         self.recoil = Recoil {
             omega,

@@ -1099,14 +1099,12 @@ impl Solver {
         self.last_dt = dt;
         self.steps += 1;
         if let Some(b) = &mut self.boundary {
-            if b.deforming() > 0 {
-                let stream = self
-                    .config
-                    .pipeline
-                    .relaxation
-                    .map_or(Vector::zeros(), |z| z.target(self.time));
-                b.after_step(self.time, dt, stream);
-            }
+            let stream = self
+                .config
+                .pipeline
+                .relaxation
+                .map_or(Vector::zeros(), |z| z.target(self.time));
+            b.after_step(self.time, dt, stream);
         }
         self.since_reorder += 1;
         if self.since_reorder >= self.config.reorder_interval {
