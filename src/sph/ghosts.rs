@@ -46,6 +46,27 @@ pub fn mirrored_pressure(p_i: Real, rho_i: Real, a_j: Vector, f: Vector, r_ji: V
     p_i - rho_i * (a_j - f).dot(&r_ji)
 }
 
+/// The pressure ghost j presents to fluid particle i in F_ij = p_i + p_j: its own Shepard p_j, or,
+/// for a mirroring ghost, [`mirrored_pressure`]. The fluid's rates and the solid's loads both take
+/// it from here, so the pair forces stay equal and opposite.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn pair_pressure(
+    mirror: bool,
+    p_j: Real,
+    p_i: Real,
+    rho_i: Real,
+    a_j: Vector,
+    f: Vector,
+    r_ji: Vector,
+) -> Real {
+    if mirror {
+        mirrored_pressure(p_i, rho_i, a_j, f, r_ji)
+    } else {
+        p_j
+    }
+}
+
 /// Per-ghost values the fluid passes read.
 #[derive(Debug)]
 pub struct GhostValues<'a> {
@@ -272,11 +293,7 @@ pub fn ghost_loads<M: Metric>(
                     let grad_w = r_ji * kernel.neg_derivative_over_r(r2.sqrt());
                     let vv = volume[i] * v_j;
                     let p_i = all_pressure[i];
-                    let p_ji = if mirror {
-                        mirrored_pressure(p_i, input.rho[i], a_j, f, r_ji)
-                    } else {
-                        p_j
-                    };
+                    let p_ji = pair_pressure(mirror, p_j, p_i, input.rho[i], a_j, f, r_ji);
                     press += grad_w * ((p_i + p_ji).max(pair_floor) * vv);
                     if viscous {
                         let u_ji = visc_vel[g] - input.vel[i];

@@ -157,11 +157,16 @@ pub fn fluid_rates<M: Metric>(
                 }
                 if ghost {
                     let g = j - nf;
-                    let p_j = if ghost_mirror.get(g).copied().unwrap_or(false) {
-                        super::ghosts::mirrored_pressure(p_i, rho_i, ghost_acc[g], body, r_ji)
-                    } else {
-                        pressure[j]
-                    };
+                    let mirror = ghost_mirror.get(g).copied().unwrap_or(false);
+                    let p_j = super::ghosts::pair_pressure(
+                        mirror,
+                        pressure[j],
+                        p_i,
+                        rho_i,
+                        ghost_acc.get(g).copied().unwrap_or_else(Vector::zeros),
+                        body,
+                        r_ji,
+                    );
                     press += grad_w * ((p_i + p_j).max(ghost_pair_floor) * v_j);
                     if terms.viscosity && ghost_no_slip[j - nf] {
                         let u_visc = ghost_visc_vel[j - nf] - ui;
