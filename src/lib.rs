@@ -29,3 +29,4 @@ pub mod service;
 pub mod session;
 pub mod solver;
 pub mod sph;
+pub mod stress;

@@ -63,6 +63,36 @@ enum Command {
         #[command(flatten)]
         options: SceneOptions,
     },
+    /// Error against run time: every validation case at three or more resolutions with each
+    /// integrator; writes DIR/REPORT.md, DIR/error_vs_runtime.png and DIR/results.json (the cache:
+    /// an interrupted report resumes where it stopped).
+    Report {
+        /// Only these cases (comma-separated or repeated; default: all).
+        #[arg(long, value_delimiter = ',')]
+        cases: Vec<String>,
+        /// Coarse resolutions and short runs (a few minutes; what CI runs).
+        #[arg(long)]
+        quick: bool,
+        /// Output folder.
+        #[arg(long, default_value = "report")]
+        out: std::path::PathBuf,
+    },
+    /// Stiff and extreme cases through the co-simulation interface: each must run stably or stop
+    /// cleanly (a DISCARD, last good state kept) as the envelope table says; exits 1 otherwise.
+    Stress {
+        /// Coarse resolutions and short runs (under two minutes; the test command runs it).
+        #[arg(long)]
+        quick: bool,
+        /// Only these cases (comma-separated or repeated; default: all).
+        #[arg(long, value_delimiter = ',')]
+        cases: Vec<String>,
+        /// Wall-clock budget per case in seconds; a case still running then is a hang.
+        #[arg(long)]
+        budget_s: Option<f64>,
+        /// Also write the outcomes as JSON to this file.
+        #[arg(long, value_name = "FILE")]
+        json: Option<std::path::PathBuf>,
+    },
     /// Serve the co-simulation gRPC API (sph_cosim.v1.CoSimulation, health, reflection).
     Serve(ServeArgs),
 }
@@ -384,6 +414,78 @@ fn print_report(r: &ValidationReport) {
     }
 }
 
+fn stress(
+    quick: bool,
+    only: &[String],
+    budget_s: Option<f64>,
+    json: Option<std::path::PathBuf>,
+) -> Result<()> {
+    use sph_cosim::stress;
+    let all = stress::cases();
+    for n in only {
+        if !all.iter().any(|c| c.name == n) {
+            let names: Vec<&str> = all.iter().map(|c| c.name).collect();
+            bail!("unknown stress case `{n}` (cases: {})", names.join(", "));
+        }
+    }
+    let budget = budget_s.unwrap_or(if quick { 60.0 } else { 1800.0 });
+    if !(budget.is_finite() && budget > 0.0) {
+        bail!("--budget-s must be finite and > 0");
+    }
+    let started = Instant::now();
+    let mut outcomes = Vec::new();
+    let chosen: Vec<_> = all
+        .iter()
+        .filter(|c| only.is_empty() || only.iter().any(|n| n == c.name))
+        .collect();
+    for (k, case) in chosen.iter().enumerate() {
+        eprintln!("stress: [{}/{}] {} ...", k + 1, chosen.len(), case.name);
+        let o = stress::run(case, quick, std::time::Duration::from_secs_f64(budget));
+        eprintln!(
+            "stress: [{}/{}] {}: {} (expected {}) at t = {:.4} after {} steps, {:.1} s{}",
+            k + 1,
+            chosen.len(),
+            o.name,
+            o.outcome,
+            o.expected,
+            o.time,
+            o.substeps,
+            o.wall_seconds,
+            if o.message.is_empty() {
+                String::new()
+            } else {
+                format!(": {}", o.message)
+            }
+        );
+        outcomes.push(o);
+    }
+    print!("{}", stress::markdown(&outcomes, quick));
+    if let Some(path) = json {
+        std::fs::write(&path, serde_json::to_string_pretty(&outcomes)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    let failed: Vec<&str> = outcomes
+        .iter()
+        .filter(|o| !o.pass)
+        .map(|o| o.name.as_str())
+        .collect();
+    println!(
+        "stress: {} cases, {} as expected, {} not ({}), {:.1} s",
+        outcomes.len(),
+        outcomes.len() - failed.len(),
+        failed.len(),
+        failed.join(", "),
+        started.elapsed().as_secs_f64()
+    );
+    if !failed.is_empty() {
+        bail!(
+            "stress cases not as the envelope expects: {}",
+            failed.join(", ")
+        );
+    }
+    Ok(())
+}
+
 fn main() -> Result<()> {
     let cli = Cli::parse();
     if let Some(n) = cli.threads {
@@ -421,6 +523,31 @@ fn main() -> Result<()> {
             Ok(())
         }
         Command::Serve(args) => serve(args),
+        Command::Stress {
+            quick,
+            cases,
+            budget_s,
+            json,
+        } => stress(quick, &cases, budget_s, json),
+        Command::Report { cases, quick, out } => {
+            use sph_cosim::report::runtime::{run_report, ReportOptions};
+            let started = Instant::now();
+            let options = ReportOptions {
+                cases,
+                quick,
+                out: out.clone(),
+            };
+            let results = run_report(&options, |line| eprintln!("report: {line}"))?;
+            let failed = results.runs.iter().filter(|r| r.status != "ok").count();
+            println!(
+                "report: {} runs ({} failed) in {:.1} s; wrote {}/REPORT.md, error_vs_runtime.png, results.json",
+                results.runs.len(),
+                failed,
+                started.elapsed().as_secs_f64(),
+                out.display()
+            );
+            Ok(())
+        }
         Command::Swim { args, options } => {
             let mut progress = Progress::new();
             let r = swim::swim(args, options.validation()?, |s, end| {

@@ -1,8 +1,10 @@
 //! Validation cases and reports: each case runs a scene, measures its error against the reference
 //! and its wall time.
 
+pub mod chart;
 pub mod cylinder;
 pub mod fish;
 pub mod picture;
+pub mod runtime;
 pub mod solid_cases;
 pub mod validation;

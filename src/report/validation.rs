@@ -188,10 +188,9 @@ pub fn run_case(
             metrics.insert("speed_change_per_resolution".into(), ((u - uc) / u).abs());
         }
         _ => {
-            let end = match name {
-                "taylor_green" => 1.0,
-                _ => 0.0076,
-            };
+            // The case files' `time.end` (t = 1 and t = 0.0076); `--set time.end=...` shortens a
+            // run (the report's quick plan).
+            let end = scene.time.end;
             if name == "elliptical_drop" {
                 drop_surface_metrics(&scene, &solver, &mut metrics);
             }

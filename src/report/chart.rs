@@ -1,0 +1,635 @@
+//! Log–log line charts as PNG (`sph-cosim report`'s `error_vs_runtime.png`): an RGB canvas with
+//! lines, markers and a built-in 5 × 7 bitmap font, panels laid out on a grid. No plotting or font
+//! library: the PNG encoder is [`super::picture::png_rgb`].
+
+use super::picture::png_rgb;
+use crate::math::Real;
+
+/// An RGB colour.
+pub type Rgb = [u8; 3];
+
+/// Line colours, one per series, distinguishable in print.
+pub const PALETTE: [Rgb; 6] = [
+    [31, 119, 180],
+    [214, 39, 40],
+    [44, 160, 44],
+    [148, 103, 189],
+    [255, 127, 14],
+    [23, 190, 207],
+];
+
+const BLACK: Rgb = [0, 0, 0];
+const GRID: Rgb = [225, 225, 225];
+
+/// The glyphs of the built-in font, 5 columns × 7 rows ('#' on). Upper-case letters are drawn with
+/// the lower-case glyphs; characters without a glyph are drawn as a box.
+const GLYPHS: &[(char, [&str; 7])] = &[
+    (
+        ' ',
+        [
+            ".....", ".....", ".....", ".....", ".....", ".....", ".....",
+        ],
+    ),
+    (
+        '0',
+        [
+            ".###.", "#...#", "#..##", "#.#.#", "##..#", "#...#", ".###.",
+        ],
+    ),
+    (
+        '1',
+        [
+            "..#..", ".##..", "..#..", "..#..", "..#..", "..#..", ".###.",
+        ],
+    ),
+    (
+        '2',
+        [
+            ".###.", "#...#", "....#", "...#.", "..#..", ".#...", "#####",
+        ],
+    ),
+    (
+        '3',
+        [
+            "####.", "....#", "....#", ".###.", "....#", "....#", "####.",
+        ],
+    ),
+    (
+        '4',
+        [
+            "...#.", "..##.", ".#.#.", "#..#.", "#####", "...#.", "...#.",
+        ],
+    ),
+    (
+        '5',
+        [
+            "#####", "#....", "####.", "....#", "....#", "#...#", ".###.",
+        ],
+    ),
+    (
+        '6',
+        [
+            ".###.", "#....", "#....", "####.", "#...#", "#...#", ".###.",
+        ],
+    ),
+    (
+        '7',
+        [
+            "#####", "....#", "...#.", "..#..", ".#...", ".#...", ".#...",
+        ],
+    ),
+    (
+        '8',
+        [
+            ".###.", "#...#", "#...#", ".###.", "#...#", "#...#", ".###.",
+        ],
+    ),
+    (
+        '9',
+        [
+            ".###.", "#...#", "#...#", ".####", "....#", "....#", ".###.",
+        ],
+    ),
+    (
+        'a',
+        [
+            ".....", ".....", ".###.", "....#", ".####", "#...#", ".####",
+        ],
+    ),
+    (
+        'b',
+        [
+            "#....", "#....", "####.", "#...#", "#...#", "#...#", "####.",
+        ],
+    ),
+    (
+        'c',
+        [
+            ".....", ".....", ".####", "#....", "#....", "#....", ".####",
+        ],
+    ),
+    (
+        'd',
+        [
+            "....#", "....#", ".####", "#...#", "#...#", "#...#", ".####",
+        ],
+    ),
+    (
+        'e',
+        [
+            ".....", ".....", ".###.", "#...#", "#####", "#....", ".###.",
+        ],
+    ),
+    (
+        'f',
+        [
+            "..##.", ".#...", "####.", ".#...", ".#...", ".#...", ".#...",
+        ],
+    ),
+    (
+        'g',
+        [
+            ".....", ".....", ".####", "#...#", ".####", "....#", ".###.",
+        ],
+    ),
+    (
+        'h',
+        [
+            "#....", "#....", "####.", "#...#", "#...#", "#...#", "#...#",
+        ],
+    ),
+    (
+        'i',
+        [
+            "..#..", ".....", ".##..", "..#..", "..#..", "..#..", ".###.",
+        ],
+    ),
+    (
+        'j',
+        [
+            "...#.", ".....", "..##.", "...#.", "...#.", "#..#.", ".##..",
+        ],
+    ),
+    (
+        'k',
+        [
+            "#....", "#....", "#..#.", "#.#..", "##...", "#.#..", "#..#.",
+        ],
+    ),
+    (
+        'l',
+        [
+            ".##..", "..#..", "..#..", "..#..", "..#..", "..#..", ".###.",
+        ],
+    ),
+    (
+        'm',
+        [
+            ".....", ".....", "##.#.", "#.#.#", "#.#.#", "#.#.#", "#.#.#",
+        ],
+    ),
+    (
+        'n',
+        [
+            ".....", ".....", "####.", "#...#", "#...#", "#...#", "#...#",
+        ],
+    ),
+    (
+        'o',
+        [
+            ".....", ".....", ".###.", "#...#", "#...#", "#...#", ".###.",
+        ],
+    ),
+    (
+        'p',
+        [
+            ".....", ".....", "####.", "#...#", "####.", "#....", "#....",
+        ],
+    ),
+    (
+        'q',
+        [
+            ".....", ".....", ".####", "#...#", ".####", "....#", "....#",
+        ],
+    ),
+    (
+        'r',
+        [
+            ".....", ".....", "#.##.", "##..#", "#....", "#....", "#....",
+        ],
+    ),
+    (
+        's',
+        [
+            ".....", ".....", ".####", "#....", ".###.", "....#", "####.",
+        ],
+    ),
+    (
+        't',
+        [
+            ".#...", ".#...", "####.", ".#...", ".#...", ".#..#", "..##.",
+        ],
+    ),
+    (
+        'u',
+        [
+            ".....", ".....", "#...#", "#...#", "#...#", "#..##", ".##.#",
+        ],
+    ),
+    (
+        'v',
+        [
+            ".....", ".....", "#...#", "#...#", "#...#", ".#.#.", "..#..",
+        ],
+    ),
+    (
+        'w',
+        [
+            ".....", ".....", "#...#", "#.#.#", "#.#.#", "#.#.#", ".#.#.",
+        ],
+    ),
+    (
+        'x',
+        [
+            ".....", ".....", "#...#", ".#.#.", "..#..", ".#.#.", "#...#",
+        ],
+    ),
+    (
+        'y',
+        [
+            ".....", ".....", "#...#", "#...#", ".####", "....#", ".###.",
+        ],
+    ),
+    (
+        'z',
+        [
+            ".....", ".....", "#####", "...#.", "..#..", ".#...", "#####",
+        ],
+    ),
+    (
+        '.',
+        [
+            ".....", ".....", ".....", ".....", ".....", ".##..", ".##..",
+        ],
+    ),
+    (
+        ',',
+        [
+            ".....", ".....", ".....", ".....", ".##..", "..#..", ".#...",
+        ],
+    ),
+    (
+        ':',
+        [
+            ".....", ".##..", ".##..", ".....", ".##..", ".##..", ".....",
+        ],
+    ),
+    (
+        '-',
+        [
+            ".....", ".....", ".....", "#####", ".....", ".....", ".....",
+        ],
+    ),
+    (
+        '+',
+        [
+            ".....", "..#..", "..#..", "#####", "..#..", "..#..", ".....",
+        ],
+    ),
+    (
+        '_',
+        [
+            ".....", ".....", ".....", ".....", ".....", ".....", "#####",
+        ],
+    ),
+    (
+        '=',
+        [
+            ".....", ".....", "#####", ".....", "#####", ".....", ".....",
+        ],
+    ),
+    (
+        '/',
+        [
+            "....#", "....#", "...#.", "..#..", ".#...", "#....", "#....",
+        ],
+    ),
+    (
+        '(',
+        [
+            "...#.", "..#..", ".#...", ".#...", ".#...", "..#..", "...#.",
+        ],
+    ),
+    (
+        ')',
+        [
+            ".#...", "..#..", "...#.", "...#.", "...#.", "..#..", ".#...",
+        ],
+    ),
+    (
+        '%',
+        [
+            "##...", "##..#", "...#.", "..#..", ".#...", "#..##", "...##",
+        ],
+    ),
+    (
+        '^',
+        [
+            "..#..", ".#.#.", "#...#", ".....", ".....", ".....", ".....",
+        ],
+    ),
+    (
+        '*',
+        [
+            ".....", "#.#.#", ".###.", "#####", ".###.", "#.#.#", ".....",
+        ],
+    ),
+];
+
+/// Width of one character cell at scale 1 (5 columns and a gap).
+pub const CHAR_WIDTH: usize = 6;
+/// Height of one character cell at scale 1.
+pub const CHAR_HEIGHT: usize = 8;
+
+fn glyph(c: char) -> Option<&'static [&'static str; 7]> {
+    let c = c.to_ascii_lowercase();
+    GLYPHS.iter().find(|(g, _)| *g == c).map(|(_, rows)| rows)
+}
+
+/// An RGB raster, white to start with, origin top left.
+#[derive(Debug, Clone)]
+pub struct Canvas {
+    width: usize,
+    height: usize,
+    rgb: Vec<u8>,
+}
+
+impl Canvas {
+    /// A white canvas.
+    pub fn new(width: usize, height: usize) -> Self {
+        Self {
+            width,
+            height,
+            rgb: vec![255; 3 * width * height],
+        }
+    }
+
+    /// Sets one pixel (outside the canvas: ignored).
+    pub fn pixel(&mut self, x: i64, y: i64, c: Rgb) {
+        if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {
+            let k = 3 * (y as usize * self.width + x as usize);
+            self.rgb[k..k + 3].copy_from_slice(&c);
+        }
+    }
+
+    /// The colour of one pixel (outside the canvas: None).
+    pub fn get(&self, x: usize, y: usize) -> Option<Rgb> {
+        (x < self.width && y < self.height).then(|| {
+            let k = 3 * (y * self.width + x);
+            [self.rgb[k], self.rgb[k + 1], self.rgb[k + 2]]
+        })
+    }
+
+    /// A filled square of side 2r + 1 centred on (x, y).
+    pub fn dot(&mut self, x: i64, y: i64, r: i64, c: Rgb) {
+        for dy in -r..=r {
+            for dx in -r..=r {
+                self.pixel(x + dx, y + dy, c);
+            }
+        }
+    }
+
+    /// A straight line from (x0, y0) to (x1, y1), `thickness` pixels wide (Bresenham, with a
+    /// square pen).
+    pub fn line(&mut self, (x0, y0): (i64, i64), (x1, y1): (i64, i64), thickness: i64, c: Rgb) {
+        let (dx, dy) = ((x1 - x0).abs(), -(y1 - y0).abs());
+        let (sx, sy) = (if x0 < x1 { 1 } else { -1 }, if y0 < y1 { 1 } else { -1 });
+        let (mut x, mut y, mut err) = (x0, y0, dx + dy);
+        let r = (thickness - 1) / 2;
+        loop {
+            self.dot(x, y, r, c);
+            if x == x1 && y == y1 {
+                break;
+            }
+            let e2 = 2 * err;
+            if e2 >= dy {
+                err += dy;
+                x += sx;
+            }
+            if e2 <= dx {
+                err += dx;
+                y += sy;
+            }
+        }
+    }
+
+    /// Text with its top-left corner at (x, y), each font pixel `scale` × `scale`.
+    pub fn text(&mut self, x: i64, y: i64, s: &str, scale: usize, c: Rgb) {
+        let sc = scale.max(1) as i64;
+        for (k, ch) in s.chars().enumerate() {
+            let x0 = x + k as i64 * CHAR_WIDTH as i64 * sc;
+            let rows = glyph(ch);
+            for row in 0..7 {
+                for col in 0..5 {
+                    let on = match rows {
+                        Some(r) => r[row].as_bytes()[col] == b'#',
+                        None => row == 0 || row == 6 || col == 0 || col == 4,
+                    };
+                    if on {
+                        for py in 0..sc {
+                            for px in 0..sc {
+                                self.pixel(x0 + col as i64 * sc + px, y + row as i64 * sc + py, c);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Width in pixels of `s` at `scale`.
+    pub fn text_width(s: &str, scale: usize) -> usize {
+        s.chars().count() * CHAR_WIDTH * scale.max(1)
+    }
+
+    /// The canvas as PNG bytes.
+    pub fn png(&self) -> Vec<u8> {
+        png_rgb(self.width, self.height, &self.rgb)
+    }
+}
+
+/// One line of a chart: a label and its (x, y) points (non-positive or non-finite points are left
+/// out on log axes).
+#[derive(Debug, Clone)]
+pub struct Series {
+    /// Legend text.
+    pub label: String,
+    /// Points in data units.
+    pub points: Vec<(Real, Real)>,
+}
+
+/// One panel: a title, axis labels and its series.
+#[derive(Debug, Clone)]
+pub struct Panel {
+    /// Drawn above the frame.
+    pub title: String,
+    /// Below the x axis.
+    pub x_label: String,
+    /// Above the y axis.
+    pub y_label: String,
+    /// The lines, coloured by [`PALETTE`] in order.
+    pub series: Vec<Series>,
+}
+
+/// Decades [lo, hi] (powers of ten) that cover the positive finite values, at least one wide.
+fn decades(values: impl Iterator<Item = Real>) -> Option<(i32, i32)> {
+    let mut lo = Real::INFINITY;
+    let mut hi = Real::NEG_INFINITY;
+    for v in values.filter(|v| v.is_finite() && *v > 0.0) {
+        lo = lo.min(v.log10());
+        hi = hi.max(v.log10());
+    }
+    if !lo.is_finite() {
+        return None;
+    }
+    let (a, mut b) = (lo.floor() as i32, hi.ceil() as i32);
+    if b <= a {
+        b = a + 1;
+    }
+    Some((a, b))
+}
+
+fn usable(p: &(Real, Real)) -> bool {
+    p.0.is_finite() && p.1.is_finite() && p.0 > 0.0 && p.1 > 0.0
+}
+
+/// Draws `panel` with log axes in the rectangle (x, y, w, h) of `canvas`.
+pub fn draw_log_log(canvas: &mut Canvas, panel: &Panel, (x, y, w, h): (i64, i64, i64, i64)) {
+    let ch = CHAR_HEIGHT as i64;
+    canvas.text(x + 4, y + 2, &panel.title, 1, BLACK);
+    canvas.text(x + 4, y + 2 + ch + 2, &panel.y_label, 1, BLACK);
+    let (left, top) = (x + 48, y + 2 * ch + 10);
+    let (right, bottom) = (x + w - 10, y + h - 2 * ch - 10);
+    let xs = decades(
+        panel
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter().filter(|p| usable(p)).map(|p| p.0)),
+    );
+    let ys = decades(
+        panel
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter().filter(|p| usable(p)).map(|p| p.1)),
+    );
+    let (Some((xa, xb)), Some((ya, yb))) = (xs, ys) else {
+        canvas.text(left + 10, (top + bottom) / 2, "no data", 1, BLACK);
+        return;
+    };
+    let px = |v: Real| {
+        left + ((v.log10() - xa as Real) / (xb - xa) as Real * (right - left) as Real).round()
+            as i64
+    };
+    let py = |v: Real| {
+        bottom
+            - ((v.log10() - ya as Real) / (yb - ya) as Real * (bottom - top) as Real).round() as i64
+    };
+    // Decade grid and labels.
+    for d in xa..=xb {
+        let gx = px((10.0 as Real).powi(d));
+        canvas.line((gx, top), (gx, bottom), 1, GRID);
+        let label = format!("1e{d}");
+        let lw = Canvas::text_width(&label, 1) as i64;
+        canvas.text(gx - lw / 2, bottom + 4, &label, 1, BLACK);
+    }
+    for d in ya..=yb {
+        let gy = py((10.0 as Real).powi(d));
+        canvas.line((left, gy), (right, gy), 1, GRID);
+        let label = format!("1e{d}");
+        let lw = Canvas::text_width(&label, 1) as i64;
+        canvas.text(left - lw - 4, gy - ch / 2 + 1, &label, 1, BLACK);
+    }
+    canvas.line((left, top), (left, bottom), 1, BLACK);
+    canvas.line((left, bottom), (right, bottom), 1, BLACK);
+    canvas.line((right, top), (right, bottom), 1, BLACK);
+    canvas.line((left, top), (right, top), 1, BLACK);
+    let xl = Canvas::text_width(&panel.x_label, 1) as i64;
+    canvas.text(
+        (left + right - xl) / 2,
+        bottom + ch + 6,
+        &panel.x_label,
+        1,
+        BLACK,
+    );
+    // Lines and markers, then the legend (top right, inside the frame).
+    for (k, s) in panel.series.iter().enumerate() {
+        let c = PALETTE[k % PALETTE.len()];
+        let pts: Vec<(i64, i64)> = s
+            .points
+            .iter()
+            .filter(|p| usable(p))
+            .map(|p| (px(p.0), py(p.1)))
+            .collect();
+        for pair in pts.windows(2) {
+            canvas.line(pair[0], pair[1], 2, c);
+        }
+        for &(qx, qy) in &pts {
+            canvas.dot(qx, qy, 2, c);
+        }
+        let ly = top + 4 + k as i64 * (ch + 2);
+        let lw = Canvas::text_width(&s.label, 1) as i64;
+        canvas.line((right - lw - 22, ly + 3), (right - lw - 8, ly + 3), 2, c);
+        canvas.text(right - lw - 4, ly, &s.label, 1, BLACK);
+    }
+}
+
+/// The panels on a grid of `columns`, each `panel_w` × `panel_h` pixels, as one PNG.
+pub fn grid_png(panels: &[Panel], columns: usize, panel_w: usize, panel_h: usize) -> Vec<u8> {
+    let columns = columns.max(1);
+    let rows = panels.len().div_ceil(columns).max(1);
+    let mut canvas = Canvas::new(columns * panel_w, rows * panel_h);
+    for (k, p) in panels.iter().enumerate() {
+        let (cx, cy) = ((k % columns) * panel_w, (k / columns) * panel_h);
+        draw_log_log(
+            &mut canvas,
+            p,
+            (cx as i64, cy as i64, panel_w as i64, panel_h as i64),
+        );
+    }
+    canvas.png()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_glyph_is_five_by_seven_and_distinct() {
+        for (c, rows) in GLYPHS {
+            assert!(rows.iter().all(|r| r.len() == 5), "glyph {c:?}");
+        }
+        for (k, (c, a)) in GLYPHS.iter().enumerate() {
+            for (d, b) in &GLYPHS[k + 1..] {
+                assert!(a != b, "glyphs {c:?} and {d:?} are the same");
+            }
+        }
+    }
+
+    #[test]
+    fn a_line_covers_its_end_points_and_text_inks_pixels() {
+        let mut c = Canvas::new(40, 20);
+        c.line((2, 3), (30, 15), 1, BLACK);
+        assert_eq!(c.get(2, 3), Some(BLACK));
+        assert_eq!(c.get(30, 15), Some(BLACK));
+        let mut t = Canvas::new(40, 10);
+        t.text(0, 0, "1e-3", 1, BLACK);
+        let inked = (0..40)
+            .flat_map(|x| (0..10).map(move |y| (x, y)))
+            .filter(|&(x, y)| t.get(x, y) == Some(BLACK))
+            .count();
+        assert!(inked > 20, "{inked} pixels inked");
+    }
+
+    #[test]
+    fn a_log_log_panel_puts_the_points_on_their_decades() {
+        let panel = Panel {
+            title: "t".into(),
+            x_label: "x".into(),
+            y_label: "y".into(),
+            series: vec![Series {
+                label: "a".into(),
+                points: vec![(1.0, 0.1), (10.0, 0.01), (0.0, 1.0)],
+            }],
+        };
+        assert_eq!(
+            decades(panel.series[0].points.iter().map(|p| p.0)),
+            Some((0, 1))
+        );
+        assert_eq!(
+            decades(panel.series[0].points.iter().map(|p| p.1)),
+            Some((-2, 0))
+        );
+        let png = grid_png(&[panel], 1, 200, 150);
+        assert_eq!(&png[1..4], b"PNG");
+    }
+}

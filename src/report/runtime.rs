@@ -1,0 +1,640 @@
+//! `sph-cosim report`: every validation case at three or more resolutions with each integrator
+//! (and, in the full plan, δ-SPH without the density-gradient correction), written as
+//! `REPORT.md` (tables, observed orders of convergence), `error_vs_runtime.png` (error against
+//! wall time, log–log, one panel per case) and `results.json` (every run; also the cache that
+//! lets an interrupted report resume).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::chart::{grid_png, Panel, Series};
+use super::validation::{run_case, ValidationOptions, CASES};
+use crate::math::Real;
+
+/// A way of running every case: a name and the scene overrides it applies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Mode {
+    /// Name in the tables and the legend.
+    pub name: &'static str,
+    /// Scene overrides (`key=value`).
+    pub overrides: &'static [&'static str],
+}
+
+/// RK4 (spec §5, CFL 1).
+pub const RK4: Mode = Mode {
+    name: "rk4",
+    overrides: &["numerics.integrator=\"rk4\""],
+};
+/// The cheaper symplectic leapfrog (CFL 0.35, one right-hand side per step).
+pub const LEAPFROG: Mode = Mode {
+    name: "leapfrog",
+    overrides: &["numerics.integrator=\"leapfrog\""],
+};
+/// RK4 with plain δ-SPH diffusion (no renormalised density gradient in ψ_ij, spec §4).
+pub const RK4_PLAIN_DELTA: Mode = Mode {
+    name: "rk4_plain_delta",
+    overrides: &[
+        "numerics.integrator=\"rk4\"",
+        "numerics.density_gradient_correction=false",
+    ],
+};
+
+/// One case of the plan: its resolutions, extra overrides (a shorter run in the quick plan) and
+/// the error metrics it is judged by (the first is plotted).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CasePlan {
+    /// Validation case name.
+    pub case: &'static str,
+    /// `--resolution` values, coarse to fine.
+    pub resolutions: Vec<u32>,
+    /// Overrides on top of the mode's.
+    pub overrides: Vec<String>,
+    /// Error metrics from `validate` (smaller is better), the plotted one first.
+    pub errors: &'static [&'static str],
+    /// Values without a reference whose error is their relative change from the finest run of
+    /// the same mode (`<name>_change_from_finest`).
+    pub self_converged: &'static [&'static str],
+}
+
+/// The cases, resolutions and modes of a report. `quick`: coarse resolutions and short runs
+/// (a few minutes in all on 2 cores, what CI runs); otherwise the resolutions the README's table
+/// shows (hours on 2 cores).
+pub fn plan(quick: bool) -> (Vec<CasePlan>, Vec<Mode>) {
+    let c = |case, res: &[u32], end: Option<&str>, errors, self_converged| CasePlan {
+        case,
+        resolutions: res.to_vec(),
+        overrides: end
+            .map(|e| vec![format!("time.end={e}")])
+            .unwrap_or_default(),
+        errors,
+        self_converged,
+    };
+    const TG: &[&str] = &["l1_velocity_rel_error", "kinetic_energy_rel_error"];
+    const DROP: &[&str] = &["semi_major_rel_error"];
+    const HYDRO: &[&str] = &["bottom_pressure_rel_error", "max_speed_over_sqrt_gh"];
+    const DAM: &[&str] = &["front_max_rel_error"];
+    const CAVITY: &[&str] = &["u_centerline_max_abs_error", "v_centerline_max_abs_error"];
+    const FLOAT: &[&str] = &["draft_rel_error"];
+    const CYL: &[&str] = &[
+        "cd_mean_rel_diff",
+        "cl_amplitude_rel_diff",
+        "strouhal_rel_diff",
+    ];
+    const FISH: &[&str] = &["speed_change_per_resolution"];
+    const NONE: &[&str] = &[];
+    if quick {
+        let cases = vec![
+            c("taylor_green", &[12, 16, 24], Some("0.1"), TG, NONE),
+            c("elliptical_drop", &[12, 16, 24], Some("0.0025"), DROP, NONE),
+            c("hydrostatic", &[8, 12, 16], Some("0.5"), HYDRO, NONE),
+            c("dam_break", &[8, 12, 16], None, DAM, NONE),
+            c("cavity", &[10, 14, 20], Some("0.5"), CAVITY, NONE),
+            c("floating_body", &[6, 8, 12], Some("0.2"), FLOAT, NONE),
+            c("cylinder_re100", &[4, 6, 8], Some("1.0"), CYL, &["cd_mean"]),
+            c(
+                "fish_free",
+                &[6, 8, 10],
+                Some("0.6"),
+                FISH,
+                &["cruise_speed"],
+            ),
+            c(
+                "fish_tethered",
+                &[6, 8, 10],
+                Some("0.6"),
+                NONE,
+                &["ct_mean"],
+            ),
+        ];
+        (cases, vec![RK4, LEAPFROG])
+    } else {
+        let cases = vec![
+            c("taylor_green", &[25, 50, 100], None, TG, NONE),
+            c("elliptical_drop", &[20, 40, 80], None, DROP, NONE),
+            c("hydrostatic", &[10, 20, 40], Some("5.0"), HYDRO, NONE),
+            c("dam_break", &[10, 20, 40], None, DAM, NONE),
+            c("cavity", &[20, 30, 40], Some("10.0"), CAVITY, NONE),
+            c("floating_body", &[10, 14, 20], Some("2.0"), FLOAT, NONE),
+            c(
+                "cylinder_re100",
+                &[6, 8, 10],
+                Some("40.0"),
+                CYL,
+                &["cd_mean"],
+            ),
+            c(
+                "fish_free",
+                &[10, 14, 20],
+                Some("2.78"),
+                FISH,
+                &["cruise_speed"],
+            ),
+            c(
+                "fish_tethered",
+                &[10, 14, 20],
+                Some("1.39"),
+                NONE,
+                &["ct_mean"],
+            ),
+        ];
+        (cases, vec![RK4, LEAPFROG, RK4_PLAIN_DELTA])
+    }
+}
+
+/// One run of the report (an entry of `results.json`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct RunRecord {
+    /// Cache key: case, mode, resolution and every override.
+    pub key: String,
+    /// Validation case.
+    pub case: String,
+    /// Mode name.
+    pub mode: String,
+    /// Integrator of the run.
+    pub integrator: String,
+    /// Particles per reference length.
+    pub resolution: u32,
+    /// Fluid particles.
+    pub particles: usize,
+    /// Time steps.
+    pub steps: u64,
+    /// Wall seconds of the run.
+    pub wall_seconds: Real,
+    /// Simulated end time.
+    pub end_time: Real,
+    /// `validate`'s metrics (non-finite values left out).
+    pub metrics: BTreeMap<String, Real>,
+    /// `ok`, or `failed` when a guard stopped the run.
+    pub status: String,
+    /// The failure's diagnostic (empty when ok).
+    pub message: String,
+}
+
+/// `results.json`: the machine and every run.
+#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+pub struct Results {
+    /// `quick` or `full`.
+    pub plan: String,
+    /// CPU model and core count of the last machine that added runs.
+    pub machine: String,
+    /// Rayon threads of the runs.
+    pub threads: usize,
+    /// The runs, in plan order.
+    pub runs: Vec<RunRecord>,
+}
+
+/// Options of [`run_report`].
+#[derive(Debug, Clone)]
+pub struct ReportOptions {
+    /// Only these cases (all when empty).
+    pub cases: Vec<String>,
+    /// The quick plan.
+    pub quick: bool,
+    /// Output folder (created).
+    pub out: PathBuf,
+}
+
+/// Errors of a report.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// A case name not in the plan.
+    #[error("unknown case `{0}` for the report (cases: {1})")]
+    UnknownCase(String, String),
+    /// Files could not be written or read.
+    #[error("{0}: {1}")]
+    Io(String, std::io::Error),
+    /// The cache could not be encoded.
+    #[error("results.json: {0}")]
+    Json(#[from] serde_json::Error),
+}
+
+/// The machine: CPU model (from /proc/cpuinfo where there is one) and logical cores.
+pub fn machine() -> String {
+    let model = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, m)| m.trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    format!("{model}, {cores} logical cores, {}", std::env::consts::OS)
+}
+
+fn key(plan: &CasePlan, mode: &Mode, res: u32) -> String {
+    let mut parts = vec![
+        plan.case.to_string(),
+        mode.name.to_string(),
+        res.to_string(),
+    ];
+    parts.extend(mode.overrides.iter().map(|s| s.to_string()));
+    parts.extend(plan.overrides.iter().cloned());
+    parts.join("|")
+}
+
+fn read_cache(path: &Path) -> Results {
+    std::fs::read_to_string(path)
+        .ok()
+        .and_then(|s| serde_json::from_str(&s).ok())
+        .unwrap_or_default()
+}
+
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).map_err(|e| ReportError::Io(tmp.display().to_string(), e))?;
+    std::fs::rename(&tmp, path).map_err(|e| ReportError::Io(path.display().to_string(), e))
+}
+
+/// Runs the plan (skipping runs `results.json` in `out` already holds), writes the three files and
+/// returns the results. `log` receives one line per run.
+pub fn run_report(
+    options: &ReportOptions,
+    mut log: impl FnMut(&str),
+) -> Result<Results, ReportError> {
+    let (mut cases, modes) = plan(options.quick);
+    if !options.cases.is_empty() {
+        let names: Vec<&str> = cases.iter().map(|c| c.case).collect();
+        for c in &options.cases {
+            if !names.contains(&c.as_str()) {
+                return Err(ReportError::UnknownCase(c.clone(), names.join(", ")));
+            }
+        }
+        cases.retain(|c| options.cases.iter().any(|n| n == c.case));
+    }
+    std::fs::create_dir_all(&options.out)
+        .map_err(|e| ReportError::Io(options.out.display().to_string(), e))?;
+    let cache_path = options.out.join("results.json");
+    let cached = read_cache(&cache_path);
+    let mut results = Results {
+        plan: if options.quick { "quick" } else { "full" }.to_string(),
+        machine: machine(),
+        threads: rayon::current_num_threads(),
+        runs: Vec::new(),
+    };
+    let total: usize = cases.iter().map(|c| c.resolutions.len()).sum::<usize>() * modes.len();
+    let mut k = 0;
+    for plan in &cases {
+        for mode in &modes {
+            for &res in &plan.resolutions {
+                k += 1;
+                let key = key(plan, mode, res);
+                if let Some(r) = cached.runs.iter().find(|r| r.key == key) {
+                    log(&format!(
+                        "[{k}/{total}] {} {} resolution {res}: cached ({:.1} s)",
+                        plan.case, mode.name, r.wall_seconds
+                    ));
+                    results.runs.push(r.clone());
+                    continue;
+                }
+                log(&format!(
+                    "[{k}/{total}] {} {} resolution {res} ...",
+                    plan.case, mode.name
+                ));
+                let record = run_one(plan, mode, res, key);
+                let first = plan
+                    .errors
+                    .first()
+                    .or(plan.self_converged.first())
+                    .copied()
+                    .unwrap_or("");
+                log(&format!(
+                    "[{k}/{total}] {} {} resolution {res}: {} in {:.1} s, {} particles, {} steps{}",
+                    plan.case,
+                    mode.name,
+                    record.status,
+                    record.wall_seconds,
+                    record.particles,
+                    record.steps,
+                    match record.metrics.get(first) {
+                        Some(v) => format!(", {first} {v:.3e}"),
+                        None if !record.message.is_empty() => format!(": {}", record.message),
+                        None => String::new(),
+                    }
+                ));
+                results.runs.push(record);
+                write_atomic(
+                    &cache_path,
+                    serde_json::to_string_pretty(&results)?.as_bytes(),
+                )?;
+            }
+        }
+    }
+    write_atomic(
+        &cache_path,
+        serde_json::to_string_pretty(&results)?.as_bytes(),
+    )?;
+    let table = derived(&cases, &results.runs);
+    write_atomic(
+        &options.out.join("REPORT.md"),
+        markdown(&cases, &modes, &results, &table).as_bytes(),
+    )?;
+    write_atomic(
+        &options.out.join("error_vs_runtime.png"),
+        &chart(&cases, &modes, &table),
+    )?;
+    Ok(results)
+}
+
+fn run_one(plan: &CasePlan, mode: &Mode, res: u32, key: String) -> RunRecord {
+    let mut overrides: Vec<String> = mode.overrides.iter().map(|s| s.to_string()).collect();
+    overrides.extend(plan.overrides.iter().cloned());
+    let options = ValidationOptions {
+        resolution: Some(res),
+        integrator: None,
+        overrides,
+    };
+    let start = std::time::Instant::now();
+    let integrator = if mode.name.starts_with("leapfrog") {
+        "leapfrog"
+    } else {
+        "rk4"
+    };
+    match run_case(plan.case, &options, |_, _| {}) {
+        Ok(r) => RunRecord {
+            key,
+            case: r.case,
+            mode: mode.name.to_string(),
+            integrator: r.integrator,
+            resolution: r.resolution,
+            particles: r.particles,
+            steps: r.steps,
+            wall_seconds: r.wall_seconds,
+            end_time: r.end_time,
+            metrics: r
+                .metrics
+                .into_iter()
+                .filter(|(_, v)| v.is_finite())
+                .collect(),
+            status: "ok".into(),
+            message: String::new(),
+        },
+        Err(e) => RunRecord {
+            key,
+            case: plan.case.to_string(),
+            mode: mode.name.to_string(),
+            integrator: integrator.to_string(),
+            resolution: res,
+            particles: 0,
+            steps: 0,
+            wall_seconds: start.elapsed().as_secs_f64(),
+            end_time: 0.0,
+            metrics: BTreeMap::new(),
+            status: "failed".into(),
+            message: e.to_string(),
+        },
+    }
+}
+
+/// The error metrics of every run, with the self-convergence errors added: for each value in
+/// [`CasePlan::self_converged`], `<name>_change_from_finest` = |v − v_finest| / |v_finest| over
+/// the same mode's runs (absent at the finest).
+pub fn derived(cases: &[CasePlan], runs: &[RunRecord]) -> Vec<(RunRecord, BTreeMap<String, Real>)> {
+    runs.iter()
+        .map(|r| {
+            let mut errors = BTreeMap::new();
+            let Some(plan) = cases.iter().find(|c| c.case == r.case) else {
+                return (r.clone(), errors);
+            };
+            for &e in plan.errors {
+                if let Some(&v) = r.metrics.get(e) {
+                    errors.insert(e.to_string(), v);
+                }
+            }
+            for &name in plan.self_converged {
+                let finest = runs
+                    .iter()
+                    .filter(|o| o.case == r.case && o.mode == r.mode && o.status == "ok")
+                    .max_by_key(|o| o.resolution);
+                if let (Some(f), Some(&v)) = (finest, r.metrics.get(name)) {
+                    if let Some(&vf) = f.metrics.get(name) {
+                        if f.resolution != r.resolution && vf != 0.0 {
+                            errors.insert(
+                                format!("{name}_change_from_finest"),
+                                ((v - vf) / vf).abs(),
+                            );
+                        }
+                    }
+                }
+            }
+            (r.clone(), errors)
+        })
+        .collect()
+}
+
+/// The error names of a case, in order: the plan's metrics, then the self-convergence ones.
+fn error_names(plan: &CasePlan) -> Vec<String> {
+    plan.errors
+        .iter()
+        .map(|s| s.to_string())
+        .chain(
+            plan.self_converged
+                .iter()
+                .map(|s| format!("{s}_change_from_finest")),
+        )
+        .collect()
+}
+
+/// The observed order p of e ~ N^(−p) (N = resolution): minus the least-squares slope of ln e
+/// against ln N over the runs with a positive error; None with fewer than two.
+pub fn observed_order(points: &[(u32, Real)]) -> Option<Real> {
+    let pts: Vec<(Real, Real)> = points
+        .iter()
+        .filter(|(n, e)| *n > 0 && e.is_finite() && *e > 0.0)
+        .map(|&(n, e)| ((n as Real).ln(), e.ln()))
+        .collect();
+    if pts.len() < 2 {
+        return None;
+    }
+    let m = pts.len() as Real;
+    let (sx, sy) = pts
+        .iter()
+        .fold((0.0, 0.0), |(a, b), &(x, y)| (a + x, b + y));
+    let (mx, my) = (sx / m, sy / m);
+    let sxx: Real = pts.iter().map(|&(x, _)| (x - mx) * (x - mx)).sum();
+    let sxy: Real = pts.iter().map(|&(x, y)| (x - mx) * (y - my)).sum();
+    (sxx > 0.0).then(|| -sxy / sxx)
+}
+
+fn markdown(
+    cases: &[CasePlan],
+    modes: &[Mode],
+    results: &Results,
+    table: &[(RunRecord, BTreeMap<String, Real>)],
+) -> String {
+    let mut s = String::new();
+    s.push_str("# Error against run time\n\n");
+    s.push_str(&format!(
+        "Plan `{}`, {} threads on {}. Written by `sph-cosim report{}` (release build). Wall \
+         seconds include the set-up. `observed order` p fits e ~ N^-p over the resolutions N.\n\n",
+        results.plan,
+        results.threads,
+        results.machine,
+        if results.plan == "quick" {
+            " --quick"
+        } else {
+            ""
+        }
+    ));
+    s.push_str("![error against wall time](error_vs_runtime.png)\n\n");
+    for plan in cases {
+        let names = error_names(plan);
+        s.push_str(&format!("## {}\n\n", plan.case));
+        if !plan.overrides.is_empty() {
+            s.push_str(&format!("Overrides: `{}`.\n\n", plan.overrides.join(" ")));
+        }
+        s.push_str("| resolution | mode | integrator | particles | steps | wall s |");
+        for n in &names {
+            s.push_str(&format!(" {n} |"));
+        }
+        s.push_str(" status |\n|---|---|---|---|---|---|");
+        for _ in &names {
+            s.push_str("---|");
+        }
+        s.push_str("---|\n");
+        for mode in modes {
+            for (r, e) in table
+                .iter()
+                .filter(|(r, _)| r.case == plan.case && r.mode == mode.name)
+            {
+                s.push_str(&format!(
+                    "| {} | {} | {} | {} | {} | {:.2} |",
+                    r.resolution, r.mode, r.integrator, r.particles, r.steps, r.wall_seconds
+                ));
+                for n in &names {
+                    match e.get(n) {
+                        Some(v) => s.push_str(&format!(" {v:.3e} |")),
+                        None => s.push_str(" – |"),
+                    }
+                }
+                if r.status == "ok" {
+                    s.push_str(" ok |\n");
+                } else {
+                    s.push_str(&format!(
+                        " {}: {} |\n",
+                        r.status,
+                        r.message.replace('|', "/")
+                    ));
+                }
+            }
+        }
+        s.push('\n');
+        for mode in modes {
+            let orders: Vec<String> = names
+                .iter()
+                .map(|n| {
+                    let pts: Vec<(u32, Real)> = table
+                        .iter()
+                        .filter(|(r, _)| r.case == plan.case && r.mode == mode.name)
+                        .filter_map(|(r, e)| e.get(n).map(|&v| (r.resolution, v)))
+                        .collect();
+                    match observed_order(&pts) {
+                        Some(p) => format!("{n} {p:.2}"),
+                        None => format!("{n} –"),
+                    }
+                })
+                .collect();
+            if !orders.is_empty() {
+                s.push_str(&format!(
+                    "Observed order, {}: {}.\n\n",
+                    mode.name,
+                    orders.join(", ")
+                ));
+            }
+        }
+    }
+    s
+}
+
+fn chart(
+    cases: &[CasePlan],
+    modes: &[Mode],
+    table: &[(RunRecord, BTreeMap<String, Real>)],
+) -> Vec<u8> {
+    let panels: Vec<Panel> = cases
+        .iter()
+        .map(|plan| {
+            let metric = error_names(plan).into_iter().next().unwrap_or_default();
+            Panel {
+                title: plan.case.to_string(),
+                x_label: "wall time (s)".into(),
+                y_label: metric.clone(),
+                series: modes
+                    .iter()
+                    .map(|m| Series {
+                        label: m.name.to_string(),
+                        points: table
+                            .iter()
+                            .filter(|(r, _)| r.case == plan.case && r.mode == m.name)
+                            .filter_map(|(r, e)| e.get(&metric).map(|&v| (r.wall_seconds, v)))
+                            .collect(),
+                    })
+                    .collect(),
+            }
+        })
+        .collect();
+    grid_png(&panels, 3, 360, 260)
+}
+
+/// Every case `validate` knows is in both plans.
+pub fn plan_covers_every_case(quick: bool) -> bool {
+    let (cases, _) = plan(quick);
+    CASES
+        .iter()
+        .all(|(name, _)| cases.iter().any(|c| c.case == *name))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn both_plans_cover_every_case_with_three_resolutions() {
+        for quick in [true, false] {
+            assert!(plan_covers_every_case(quick));
+            let (cases, modes) = plan(quick);
+            assert!(cases.iter().all(|c| c.resolutions.len() >= 3));
+            assert!(modes.contains(&RK4) && modes.contains(&LEAPFROG));
+        }
+    }
+
+    #[test]
+    fn the_observed_order_of_a_power_law_is_its_exponent() {
+        let pts: Vec<(u32, Real)> = [10u32, 20, 40]
+            .iter()
+            .map(|&n| (n, 3.0 * (n as Real).powf(-1.5)))
+            .collect();
+        let p = observed_order(&pts).unwrap_or(Real::NAN);
+        assert!((p - 1.5).abs() < 1e-12, "{p}");
+        assert_eq!(observed_order(&[(10, 0.1)]), None);
+        assert_eq!(observed_order(&[(10, 0.0), (20, 0.1)]), None);
+    }
+
+    #[test]
+    fn self_convergence_errors_are_relative_to_the_finest_run() {
+        let run = |res, v| RunRecord {
+            key: format!("k{res}"),
+            case: "fish_tethered".into(),
+            mode: "rk4".into(),
+            integrator: "rk4".into(),
+            resolution: res,
+            particles: 1,
+            steps: 1,
+            wall_seconds: 1.0,
+            end_time: 1.0,
+            metrics: [("ct_mean".to_string(), v)].into_iter().collect(),
+            status: "ok".into(),
+            message: String::new(),
+        };
+        let (cases, _) = plan(true);
+        let runs = vec![run(8, 0.5), run(10, 0.45), run(14, 0.4)];
+        let d = derived(&cases, &runs);
+        let e = |k: usize| d[k].1.get("ct_mean_change_from_finest").copied();
+        assert!((e(0).unwrap_or(0.0) - 0.25).abs() < 1e-12);
+        assert!((e(1).unwrap_or(0.0) - 0.125).abs() < 1e-12);
+        assert_eq!(e(2), None);
+    }
+}

@@ -1,0 +1,528 @@
+//! `sph-cosim stress`: stiff and extreme cases driven through the co-simulation interface
+//! ([`Simulation::step`], as a client would). Each case must either run stably with bounded
+//! diagnostics or end in a clean, diagnosed stop: a DISCARD whose session is back at the step's
+//! start with finite outputs. NaN outputs, a hang (the case's wall budget runs out) or a panic fail
+//! the case, and so does an outcome other than the one the envelope table (README) records.
+
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+
+use crate::math::{Real, Vector};
+use crate::scene::{apply_overrides, builtin_source};
+use crate::session::{Simulation, StepStatus};
+
+/// How a case is expected to end.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Expect {
+    /// Runs to its end with finite, bounded diagnostics.
+    Stable,
+    /// Ends in a DISCARD with a diagnostic; the last good state is kept.
+    CleanStop,
+}
+
+impl Expect {
+    /// Name in the tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            Expect::Stable => "stable",
+            Expect::CleanStop => "clean stop",
+        }
+    }
+}
+
+/// What the controller sends at each communication step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Drive {
+    /// No inputs.
+    None,
+    /// Set one input to a value once, at the first step.
+    Hold(&'static str, Real),
+    /// Switch one input between its lower and upper bound at every step.
+    Alternate(&'static str),
+}
+
+/// A stiff or extreme case.
+#[derive(Debug, Clone)]
+pub struct StressCase {
+    /// Case name.
+    pub name: &'static str,
+    /// What it stresses.
+    pub what: &'static str,
+    /// Built-in scene it starts from.
+    pub scene: &'static str,
+    /// Scene overrides (both plans).
+    pub overrides: Vec<String>,
+    /// Extra overrides of the quick plan (a coarser resolution).
+    pub quick_overrides: Vec<String>,
+    /// Simulated time (quick, full).
+    pub duration: (Real, Real),
+    /// Communication step as a multiple of the stable solver step.
+    pub steps_per_call: Real,
+    /// The controller.
+    pub drive: Drive,
+    /// A pressure probe (a point; the Shepard mean of the fluid pressure within 2h, its maximum
+    /// over the run is reported).
+    pub probe: Option<[Real; 2]>,
+    /// Expected outcome (quick, full).
+    pub expect: (Expect, Expect),
+}
+
+/// The suite.
+pub fn cases() -> Vec<StressCase> {
+    let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+    let base =
+        |name, what, scene, overrides: Vec<String>, quick: Vec<String>, duration| StressCase {
+            name,
+            what,
+            scene,
+            overrides,
+            quick_overrides: quick,
+            duration,
+            steps_per_call: 10.0,
+            drive: Drive::None,
+            probe: None,
+            expect: (Expect::Stable, Expect::Stable),
+        };
+    let body = |density: &str| {
+        s(&[
+            &format!("body.density={density}"),
+            "body.position=[2.0, 1.2]",
+            "body.motion={ x = \"free\", y = \"free\", angle = \"free\" }",
+        ])
+    };
+    let mut v = vec![
+        base(
+            "stiff_c0_40U",
+            "Taylor-Green with c0 = 40 U (Ma 0.025: small steps)",
+            "taylor_green",
+            s(&["fluid.sound_speed=40.0"]),
+            s(&["resolution.particles=20"]),
+            (0.1, 1.0),
+        ),
+        StressCase {
+            expect: (Expect::CleanStop, Expect::CleanStop),
+            ..base(
+                "compressible_c0_4U",
+                "dam break with c0 = 4 sqrt(2 g a): the impact compresses past the density guard",
+                "dam_break",
+                s(&["fluid.sound_speed=17.7"]),
+                s(&["resolution.particles=16"]),
+                (0.679, 0.679),
+            )
+        },
+        base(
+            "taylor_green_re1e4",
+            "Taylor-Green at Re = 1e4 (tensile-instability control and shifting)",
+            "taylor_green",
+            s(&["fluid.viscosity=1.0e-4"]),
+            s(&["resolution.particles=32"]),
+            (1.0, 3.0),
+        ),
+        base(
+            "taylor_green_re1e5",
+            "Taylor-Green at Re = 1e5",
+            "taylor_green",
+            s(&["fluid.viscosity=1.0e-5"]),
+            s(&["resolution.particles=32"]),
+            (1.0, 3.0),
+        ),
+        base(
+            "cylinder_re1e4",
+            "flow past the cylinder at Re = 1e4",
+            "cylinder_re100",
+            s(&["fluid.viscosity=1.0e-4"]),
+            s(&["resolution.particles=8"]),
+            (3.0, 20.0),
+        ),
+    ];
+    for (name, density, what) in [
+        (
+            "body_density_0.1",
+            "100.0",
+            "free box of density ratio 0.1 released 0.3 below the surface",
+        ),
+        ("body_density_0.3", "300.0", "density ratio 0.3"),
+        ("body_density_0.5", "500.0", "density ratio 0.5"),
+        ("body_density_1", "1000.0", "density ratio 1 (neutral)"),
+        ("body_density_10", "10000.0", "density ratio 10: sinks"),
+    ] {
+        let mut c = base(
+            name,
+            what,
+            "floating_body",
+            body(density),
+            s(&["resolution.particles=10"]),
+            (0.5, 3.0),
+        );
+        if density == "10000.0" {
+            // The box sinks at up to 0.9 g; the fluid squeezed past its corners passes the 10 %
+            // density guard (t ≈ 0.41 s at 10 per width).
+            c.expect = (Expect::CleanStop, Expect::CleanStop);
+        }
+        v.push(c);
+    }
+    v.push(base(
+        "body_across_surface",
+        "box (ratio 0.5) started 0.15 deeper than its draft, across the free surface",
+        "floating_body",
+        s(&["body.position=[2.0, 1.35]"]),
+        s(&["resolution.particles=10"]),
+        (0.5, 3.0),
+    ));
+    let fish = |name, what, drive, extra: &[&str]| StressCase {
+        drive,
+        steps_per_call: 2.0,
+        ..base(
+            name,
+            what,
+            "fish_control",
+            s(extra),
+            s(&["resolution.particles=16"]),
+            (1.0, 5.0),
+        )
+    };
+    v.push(fish(
+        "fish_amplitude_max",
+        "fish_control with the amplitude at its upper bound",
+        Drive::Hold("fish.amplitude", Real::INFINITY),
+        &[],
+    ));
+    v.push(fish(
+        "fish_frequency_switching",
+        "frequency switched between its bounds at every communication step",
+        Drive::Alternate("fish.frequency"),
+        &[],
+    ));
+    v.push(fish(
+        "fish_bias_max",
+        "bias at its upper bound, all DOFs free (turning)",
+        Drive::Hold("fish.bias", Real::INFINITY),
+        &[],
+    ));
+    v.push(StressCase {
+        steps_per_call: 0.1,
+        duration: (0.02, 0.1),
+        ..fish(
+            "fish_step_tenth",
+            "communication step a tenth of the solver step",
+            Drive::None,
+            &[],
+        )
+    });
+    v.push(StressCase {
+        steps_per_call: 100.0,
+        ..fish(
+            "fish_step_hundredfold",
+            "communication step a hundred solver steps",
+            Drive::None,
+            &[],
+        )
+    });
+    v.push(StressCase {
+        probe: Some([5.366 - 0.05, 0.2]),
+        // The jet meets the far wall at Ma ≈ 0.25 (c0 = 10 sqrt(2 g a)): the water-hammer jump
+        // Δρ/ρ0 ≈ Ma passes the 10 % density guard, which stops the run cleanly.
+        expect: (Expect::CleanStop, Expect::CleanStop),
+        ..base(
+            "dam_break_impact",
+            "dam break at resolution 80 (quick: 20), pressure probe on the far wall at y = 0.2 a",
+            "dam_break",
+            s(&["resolution.particles=80", "time.end=1.5"]),
+            s(&["resolution.particles=20"]),
+            (1.0, 1.5),
+        )
+    });
+    v.push(StressCase {
+        // It meets the water at √(2 g L) ≈ 4.4 m/s, Ma 0.12 at c0 = 38.4: the water-hammer jump
+        // Δρ/ρ0 ≈ Ma passes the 10 % density guard at the impact.
+        expect: (Expect::CleanStop, Expect::CleanStop),
+        ..base(
+            "body_drop",
+            "box (ratio 0.5) dropped onto the free surface from one body width above it",
+            "floating_body",
+            s(&[
+                "body.position=[2.0, 2.75]",
+                "domain.max=[4.2, 3.5]",
+                "body.motion={ x = \"free\", y = \"free\", angle = \"free\" }",
+            ]),
+            s(&["resolution.particles=10"]),
+            (0.8, 2.0),
+        )
+    });
+    v
+}
+
+/// The measured end of a case.
+#[derive(Debug, Clone, Serialize)]
+pub struct StressOutcome {
+    /// Case name.
+    pub name: String,
+    /// What it stresses.
+    pub what: String,
+    /// `stable`, `clean stop`, or a failure: `nan`, `hang`, `crash`, `refused`, `not rolled back`.
+    pub outcome: String,
+    /// The expected outcome of this plan.
+    pub expected: String,
+    /// Whether the outcome is allowed and as expected.
+    pub pass: bool,
+    /// The DISCARD's diagnostic, the refusal, or the failure.
+    pub message: String,
+    /// Fluid particles.
+    pub particles: usize,
+    /// Communication steps completed.
+    pub calls: u64,
+    /// Solver steps completed.
+    pub substeps: u64,
+    /// Session time reached (the last good state).
+    pub time: Real,
+    /// Largest |ρ/ρ0 − 1| seen after a completed step.
+    pub max_density_deviation: Real,
+    /// Largest max |u|/c0 seen.
+    pub max_mach: Real,
+    /// Largest probe pressure over ρ0 g a (dam break) where the case has a probe.
+    pub probe_peak: Option<Real>,
+    /// Wall seconds.
+    pub wall_seconds: Real,
+    /// Flags: e.g. outside the weakly compressible range (Ma > 0.1).
+    pub flags: Vec<String>,
+}
+
+/// Runs one case (the quick plan when `quick`), within `budget` of wall time.
+pub fn run(case: &StressCase, quick: bool, budget: Duration) -> StressOutcome {
+    let started = Instant::now();
+    let mut out = StressOutcome {
+        name: case.name.to_string(),
+        what: case.what.to_string(),
+        outcome: String::new(),
+        expected: if quick { case.expect.0 } else { case.expect.1 }
+            .name()
+            .to_string(),
+        pass: false,
+        message: String::new(),
+        particles: 0,
+        calls: 0,
+        substeps: 0,
+        time: 0.0,
+        max_density_deviation: 0.0,
+        max_mach: 0.0,
+        probe_peak: None,
+        wall_seconds: 0.0,
+        flags: Vec::new(),
+    };
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        drive(case, quick, started + budget, &mut out)
+    }));
+    match result {
+        Ok(Ok(outcome)) => out.outcome = outcome.to_string(),
+        Ok(Err((outcome, message))) => {
+            out.outcome = outcome.to_string();
+            out.message = message;
+        }
+        Err(_) => {
+            out.outcome = "crash".into();
+            out.message = "the case panicked".into();
+        }
+    }
+    out.wall_seconds = started.elapsed().as_secs_f64();
+    out.pass = out.outcome == out.expected;
+    out
+}
+
+type Failure = (&'static str, String);
+
+fn drive(
+    case: &StressCase,
+    quick: bool,
+    deadline: Instant,
+    out: &mut StressOutcome,
+) -> Result<&'static str, Failure> {
+    let mut overrides = case.overrides.clone();
+    if quick {
+        overrides.extend(case.quick_overrides.iter().cloned());
+    }
+    let source = builtin_source(case.scene)
+        .and_then(|s| apply_overrides(s, &overrides))
+        .map_err(|e| ("refused", e.to_string()))?;
+    let mut sim =
+        Simulation::new(&source, &[], u64::MAX).map_err(|e| ("refused", e.to_string()))?;
+    out.particles = sim.fluid_particles();
+    let input = |name: &str| {
+        sim.variables()
+            .by_name(name)
+            .map(|v| (v.value_reference, v.min, v.max))
+    };
+    let driven = match case.drive {
+        Drive::None => None,
+        Drive::Hold(name, _) | Drive::Alternate(name) => Some(
+            input(name).ok_or_else(|| ("refused", format!("the scene has no input `{name}`")))?,
+        ),
+    };
+    let duration = if quick {
+        case.duration.0
+    } else {
+        case.duration.1
+    };
+    let g = Vector::new(sim.scene().fluid.gravity[0], sim.scene().fluid.gravity[1]).norm();
+    let rho0 = sim.scene().fluid.density;
+    let a = sim.scene().resolution.reference_length;
+    let c0 = sim.scene().fluid.sound_speed;
+    let cancel = move || Instant::now() > deadline;
+    let mut peak: Real = 0.0;
+    while sim.time() < duration * (1.0 - 1e-12) {
+        let (dt, _) = sim.solver().stable_dt();
+        let h = (case.steps_per_call * dt).min(duration - sim.time());
+        let inputs: Vec<(u32, Real)> = match (case.drive, driven) {
+            (Drive::Hold(_, v), Some((vr, lo, hi))) if out.calls == 0 => {
+                vec![(vr, v.clamp(lo, hi))]
+            }
+            (Drive::Alternate(_), Some((vr, lo, hi))) => {
+                vec![(vr, if out.calls % 2 == 0 { hi } else { lo })]
+            }
+            _ => Vec::new(),
+        };
+        let t = sim.time();
+        let step = sim
+            .step(t, h, &inputs, u64::MAX, &cancel)
+            .map_err(|e| match e {
+                crate::session::SessionError::Cancelled(m) => ("hang", m),
+                e => ("refused", e.to_string()),
+            })?;
+        let finite = sim.outputs().iter().all(|(_, v)| v.is_finite());
+        if !finite {
+            return Err(("nan", format!("non-finite outputs at t = {}", sim.time())));
+        }
+        out.time = sim.time();
+        match step.status {
+            StepStatus::Discard => {
+                if sim.time().to_bits() != t.to_bits() {
+                    return Err((
+                        "not rolled back",
+                        format!(
+                            "a DISCARD left the session at {} instead of {t}",
+                            sim.time()
+                        ),
+                    ));
+                }
+                out.message = step.message;
+                return Ok("clean stop");
+            }
+            StepStatus::Ok => {
+                out.calls += 1;
+                out.substeps += step.substeps;
+                let d = &step.diagnostics;
+                out.max_density_deviation = out.max_density_deviation.max(d.max_density_deviation);
+                out.max_mach = out.max_mach.max(d.max_speed_over_c0);
+                if let Some(p) = case.probe {
+                    peak = peak.max(probe_pressure(&sim, Vector::new(p[0], p[1])));
+                }
+            }
+        }
+    }
+    if case.probe.is_some() && g > 0.0 {
+        out.probe_peak = Some(peak / (rho0 * g * a));
+    }
+    if out.max_mach > 0.1 {
+        out.flags.push(format!(
+            "outside the weakly compressible range: Ma = {:.3} > 0.1 (c0 = {c0})",
+            out.max_mach
+        ));
+    }
+    Ok("stable")
+}
+
+/// The Shepard mean of the fluid pressure p = c0²(ρ − ρ0) + p_b within 2h of `x` (0 without
+/// fluid there).
+fn probe_pressure(sim: &Simulation, x: Vector) -> Real {
+    let s = sim.solver();
+    let p = s.particles();
+    let kernel = s.kernel();
+    let f = &sim.scene().fluid;
+    let (mut num, mut den) = (0.0, 0.0);
+    for (k, xj) in p.pos.iter().enumerate() {
+        let r = (xj - x).norm();
+        if r < kernel.support() {
+            let w = kernel.value(r);
+            num += w
+                * (f.sound_speed * f.sound_speed * (p.rho[k] - f.density) + f.background_pressure);
+            den += w;
+        }
+    }
+    if den > 0.0 {
+        num / den
+    } else {
+        0.0
+    }
+}
+
+/// The envelope as a Markdown table (the README's).
+pub fn markdown(outcomes: &[StressOutcome], quick: bool) -> String {
+    let mut s = format!(
+        "| case | what | particles | outcome ({}) | expected | t reached | steps | max dρ/ρ0 | max Ma | note |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        if quick { "quick" } else { "full" }
+    );
+    for o in outcomes {
+        let mut note = o.message.clone();
+        if let Some(p) = o.probe_peak {
+            note = format!("peak probe pressure {p:.2} ρ0 g a. {note}");
+        }
+        for f in &o.flags {
+            note = format!("{f}. {note}");
+        }
+        s.push_str(&format!(
+            "| `{}` | {} | {} | {} | {} | {:.4} | {} | {:.4} | {:.3} | {} |\n",
+            o.name,
+            o.what,
+            o.particles,
+            o.outcome,
+            o.expected,
+            o.time,
+            o.substeps,
+            o.max_density_deviation,
+            o.max_mach,
+            note.trim().replace('|', "/")
+        ));
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_suite_has_the_cases_the_issue_names() {
+        let c = cases();
+        let names: Vec<&str> = c.iter().map(|c| c.name).collect();
+        for n in [
+            "stiff_c0_40U",
+            "compressible_c0_4U",
+            "taylor_green_re1e4",
+            "taylor_green_re1e5",
+            "cylinder_re1e4",
+            "body_density_0.1",
+            "body_density_10",
+            "body_across_surface",
+            "fish_amplitude_max",
+            "fish_frequency_switching",
+            "fish_bias_max",
+            "fish_step_tenth",
+            "fish_step_hundredfold",
+            "dam_break_impact",
+            "body_drop",
+        ] {
+            assert!(names.contains(&n), "{n}");
+        }
+        for case in &c {
+            let mut o = case.overrides.clone();
+            o.extend(case.quick_overrides.iter().cloned());
+            let src = builtin_source(case.scene).and_then(|s| apply_overrides(s, &o));
+            assert!(
+                src.and_then(|s| crate::scene::Scene::from_toml(&s)).is_ok(),
+                "{}",
+                case.name
+            );
+        }
+    }
+}
