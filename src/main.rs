@@ -13,6 +13,36 @@ use sph_cosim::solver::{Integrator, Solver};
 
 mod swim;
 
+/// The system allocator, counting the bytes currently allocated (`bench`'s memory per particle).
+/// One relaxed atomic add per allocation; steady-state solver steps do not allocate.
+struct CountingAllocator;
+
+static HEAP_BYTES: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+// SAFETY: every call is forwarded unchanged to the system allocator; only a counter is updated.
+unsafe impl std::alloc::GlobalAlloc for CountingAllocator {
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        HEAP_BYTES.fetch_add(layout.size(), std::sync::atomic::Ordering::Relaxed);
+        unsafe { std::alloc::System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        HEAP_BYTES.fetch_sub(layout.size(), std::sync::atomic::Ordering::Relaxed);
+        unsafe { std::alloc::System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: std::alloc::Layout, new_size: usize) -> *mut u8 {
+        HEAP_BYTES.fetch_add(new_size, std::sync::atomic::Ordering::Relaxed);
+        HEAP_BYTES.fetch_sub(layout.size(), std::sync::atomic::Ordering::Relaxed);
+        unsafe { std::alloc::System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
+
+fn heap_bytes() -> usize {
+    HEAP_BYTES.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 #[derive(Parser)]
 #[command(
     name = "sph-cosim",
@@ -92,6 +122,19 @@ enum Command {
         /// Also write the outcomes as JSON to this file.
         #[arg(long, value_name = "FILE")]
         json: Option<std::path::PathBuf>,
+    },
+    /// Throughput, memory and 2-thread speed-up on TGV (N = 100), the dam break (40 per a) and
+    /// fish_control: particles, particle-steps/s, pair interactions/s per core, heap per particle.
+    Bench {
+        /// Wall seconds of timed steps per scene and thread count.
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f64,
+        /// Only these scenes (comma-separated; default: all three).
+        #[arg(long, value_delimiter = ',')]
+        scenes: Vec<String>,
+        /// Print exactly one JSON array on stdout instead of the table.
+        #[arg(long)]
+        json: bool,
     },
     /// Serve the co-simulation gRPC API (sph_cosim.v1.CoSimulation, health, reflection).
     Serve(ServeArgs),
@@ -414,6 +457,55 @@ fn print_report(r: &ValidationReport) {
     }
 }
 
+fn bench(seconds: f64, only: &[String], json: bool) -> Result<()> {
+    use sph_cosim::report::bench::{self, BENCH_SCENES};
+    if !(seconds.is_finite() && seconds > 0.0) {
+        bail!("--seconds must be finite and > 0");
+    }
+    for n in only {
+        if !BENCH_SCENES.iter().any(|(s, _)| s == n) {
+            let names: Vec<&str> = BENCH_SCENES.iter().map(|s| s.0).collect();
+            bail!("unknown bench scene `{n}` (scenes: {})", names.join(", "));
+        }
+    }
+    let mut results = Vec::new();
+    for (name, overrides) in BENCH_SCENES
+        .iter()
+        .filter(|(n, _)| only.is_empty() || only.iter().any(|o| o == n))
+    {
+        eprintln!("bench: {name} ({seconds} s on 1 thread, then on 2) ...");
+        let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+        let r = bench::bench_scene(name, &o, seconds, &heap_bytes)
+            .with_context(|| format!("benchmarking {name}"))?;
+        eprintln!(
+            "bench: {name}: {} particles, speed-up {:.2}, {:.0} B per particle",
+            r.particles, r.speedup, r.bytes_per_particle
+        );
+        results.push(r);
+    }
+    if json {
+        println!("{}", serde_json::to_string(&results)?);
+        return Ok(());
+    }
+    println!(
+        "sph-cosim bench on {} (release build)",
+        sph_cosim::report::runtime::machine()
+    );
+    print!("{}", bench::markdown(&results));
+    let (pairs, speed, memory) = bench::targets_met(&results);
+    let yes = |b: bool| if b { "met" } else { "NOT met" };
+    println!(
+        "targets: main-pass pairs/s/core >= {:.0e}: {}; speed-up >= {}: {}; heap <= {} B per fluid particle: {}",
+        bench::PAIRS_PER_SECOND_PER_CORE_TARGET,
+        yes(pairs),
+        bench::SPEEDUP_TARGET,
+        yes(speed),
+        bench::BYTES_PER_PARTICLE_TARGET,
+        yes(memory)
+    );
+    Ok(())
+}
+
 fn stress(
     quick: bool,
     only: &[String],
@@ -523,6 +615,11 @@ fn main() -> Result<()> {
             Ok(())
         }
         Command::Serve(args) => serve(args),
+        Command::Bench {
+            seconds,
+            scenes,
+            json,
+        } => bench(seconds, &scenes, json),
         Command::Stress {
             quick,
             cases,

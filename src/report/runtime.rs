@@ -316,17 +316,11 @@ pub fn run_report(
                     }
                 ));
                 results.runs.push(record);
-                write_atomic(
-                    &cache_path,
-                    serde_json::to_string_pretty(&results)?.as_bytes(),
-                )?;
+                write_cache(&cache_path, &results, &cached)?;
             }
         }
     }
-    write_atomic(
-        &cache_path,
-        serde_json::to_string_pretty(&results)?.as_bytes(),
-    )?;
+    write_cache(&cache_path, &results, &cached)?;
     let table = derived(&cases, &results.runs);
     write_atomic(
         &options.out.join("REPORT.md"),
@@ -337,6 +331,20 @@ pub fn run_report(
         &chart(&cases, &modes, &table),
     )?;
     Ok(results)
+}
+
+/// Writes `results.json`: this plan's runs, then the cached runs of other cases or plans (a
+/// `--cases` subset must not drop them; the tables and the plot show this plan's runs only).
+fn write_cache(path: &Path, results: &Results, cached: &Results) -> Result<(), ReportError> {
+    let mut all = results.clone();
+    all.runs.extend(
+        cached
+            .runs
+            .iter()
+            .filter(|r| !results.runs.iter().any(|p| p.key == r.key))
+            .cloned(),
+    );
+    write_atomic(path, serde_json::to_string_pretty(&all)?.as_bytes())
 }
 
 fn run_one(plan: &CasePlan, mode: &Mode, res: u32, key: String) -> RunRecord {

@@ -173,6 +173,8 @@ pub struct SolverStats {
     pub free_surface_seconds: Real,
     /// Wall seconds in the continuity and momentum pass, inside `rhs_seconds`.
     pub rates_seconds: Real,
+    /// Pairs within the support visited by the continuity and momentum loop (the main pass).
+    pub rates_pairs: u64,
     /// Wall seconds in particle shifting.
     pub shift_seconds: Real,
     /// Fluid–ghost pairs visited by the ghost passes.
@@ -338,10 +340,11 @@ pub struct Solver {
 impl Solver {
     /// A solver for `particles`; evaluates the rates once at t = 0 (for the first time step, the
     /// drift–kick–drift leapfrog start and the initial free-surface detection).
-    pub fn new(config: SolverConfig, particles: ParticleSet) -> Result<Self, SolverError> {
+    pub fn new(config: SolverConfig, mut particles: ParticleSet) -> Result<Self, SolverError> {
         if particles.is_empty() {
             return Err(SolverError::NoParticles);
         }
+        particles.shrink_to_fit();
         let fluid = config.fluid;
         let kernel = WendlandC2::new(fluid.h);
         let boundary = Boundary::new(&config.solids);
@@ -942,7 +945,7 @@ impl Solver {
             ghost_delta_grad: &work.ghost_delta_grad,
             ghost_pair_floor: ghost_floor,
         };
-        pairs += fluid_rates(
+        let rate_pairs = fluid_rates(
             fluid,
             kernel,
             &pipe.terms,
@@ -952,6 +955,8 @@ impl Solver {
             &mut p.acc,
             &mut p.drho,
         );
+        pairs += rate_pairs;
+        stats.rates_pairs += rate_pairs;
         lap(&mut stats.rates_seconds);
         if let Some(b) = boundary.as_mut() {
             if b.free || last_of_step {

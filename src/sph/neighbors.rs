@@ -317,13 +317,13 @@ impl NeighbourList {
         self.overflow
     }
 
-    /// Sizes the per-particle storage for `spacing`: 1.5 times the neighbour count of a uniform
+    /// Sizes the per-particle storage for `spacing`: 1.25 times the neighbour count of a uniform
     /// lattice of that spacing within 2h + skin, so compression in a normal run never has to widen it
     /// (widening reallocates inside a step).
     pub fn size_for_spacing(&mut self, spacing: Real) {
         let r = (self.cutoff + self.skin) / spacing;
         let uniform = crate::math::PI * r * r;
-        self.stride = ((1.5 * uniform).ceil() as usize).clamp(16, MAX_NEIGHBOURS);
+        self.stride = ((1.25 * uniform).ceil() as usize).clamp(16, MAX_NEIGHBOURS);
     }
 
     /// The interaction radius 2h.

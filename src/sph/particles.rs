@@ -78,6 +78,17 @@ impl ParticleSet {
         }
     }
 
+    /// Releases the spare capacity that building by `push` leaves (up to half of each array).
+    pub fn shrink_to_fit(&mut self) {
+        self.pos.shrink_to_fit();
+        self.vel.shrink_to_fit();
+        self.rho.shrink_to_fit();
+        self.mass.shrink_to_fit();
+        self.id.shrink_to_fit();
+        self.acc.shrink_to_fit();
+        self.drho.shrink_to_fit();
+    }
+
     /// Number of particles.
     pub fn len(&self) -> usize {
         self.pos.len()

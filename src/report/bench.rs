@@ -1,0 +1,201 @@
+//! `sph-cosim bench`: throughput, memory and parallel speed-up of whole solver steps on the
+//! Taylor–Green vortex, the dam break and `fish_control`. Each scene is built, warmed up, then
+//! stepped for a fixed wall time on a one-thread and on a two-thread pool; the heap a solver holds
+//! is measured by the caller's allocator (the binary installs a counting one).
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::math::Real;
+use crate::scene::{Scene, SceneError};
+use crate::solver::{Solver, SolverError, SolverStats, StepError};
+
+/// The scenes `bench` runs (name, overrides): TGV at 100 per side, the dam break at 40 per a,
+/// `fish_control` at its default resolution.
+pub const BENCH_SCENES: &[(&str, &[&str])] = &[
+    ("taylor_green", &["resolution.particles=100"]),
+    ("dam_break", &["resolution.particles=40"]),
+    ("fish_control", &[]),
+];
+
+/// The targets (issue 6, 2-core machine).
+pub const PAIRS_PER_SECOND_PER_CORE_TARGET: Real = 4.0e7;
+/// Two-thread over one-thread speed-up target.
+pub const SPEEDUP_TARGET: Real = 1.8;
+/// Bytes of heap per fluid particle, at most.
+pub const BYTES_PER_PARTICLE_TARGET: Real = 1024.0;
+
+/// One scene on one pool.
+#[derive(Debug, Clone, Serialize)]
+pub struct ThreadRun {
+    /// Rayon threads.
+    pub threads: usize,
+    /// Steps timed.
+    pub steps: u64,
+    /// Wall seconds of the timed steps.
+    pub seconds: Real,
+    /// Fluid particles × steps per second.
+    pub particle_steps_per_second: Real,
+    /// Pairs of the continuity + momentum loop per second of that loop, per thread.
+    pub main_pass_pairs_per_second_per_core: Real,
+    /// Pairs of both right-hand-side loops per second of right-hand-side time, per thread.
+    pub rhs_pairs_per_second_per_core: Real,
+}
+
+/// The result of one scene.
+#[derive(Debug, Clone, Serialize)]
+pub struct SceneBench {
+    /// Scene name.
+    pub scene: String,
+    /// Particles across the reference length.
+    pub resolution: u32,
+    /// Integrator.
+    pub integrator: String,
+    /// Fluid particles.
+    pub particles: usize,
+    /// Ghost particles of the solids.
+    pub ghosts: usize,
+    /// Heap the built and warmed-up solver holds, per fluid particle (ghosts' share included).
+    pub bytes_per_particle: Real,
+    /// The one-thread and two-thread runs.
+    pub runs: Vec<ThreadRun>,
+    /// Steps per second on two threads over one.
+    pub speedup: Real,
+}
+
+/// Errors of a benchmark.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// The scene is invalid.
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    /// The solver could not be built.
+    #[error(transparent)]
+    Solver(#[from] SolverError),
+    /// A guard stopped a step.
+    #[error(transparent)]
+    Step(#[from] StepError),
+    /// A thread pool could not be built.
+    #[error("thread pool: {0}")]
+    Pool(String),
+}
+
+fn build(scene: &Scene) -> Result<Solver, BenchError> {
+    let mut s = Solver::new(scene.solver_config(), scene.particles())?;
+    // Warm-up: neighbour lists, reordering and the work buffers at their steady sizes.
+    for _ in 0..5 {
+        s.step()?;
+    }
+    Ok(s)
+}
+
+/// Benchmarks `name` with `overrides`: memory (from `heap_bytes`, the bytes currently allocated),
+/// then steps for at least `seconds` of wall time on 1 and on 2 threads.
+pub fn bench_scene(
+    name: &str,
+    overrides: &[String],
+    seconds: Real,
+    heap_bytes: &dyn Fn() -> usize,
+) -> Result<SceneBench, BenchError> {
+    let scene = Scene::load(name, overrides)?;
+    let before = heap_bytes();
+    let solver = build(&scene)?;
+    let held = heap_bytes().saturating_sub(before);
+    let particles = solver.particles().len();
+    let ghosts = solver.boundary().map_or(0, |b| b.len());
+    drop(solver);
+    let mut runs = Vec::new();
+    for threads in [1usize, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| BenchError::Pool(e.to_string()))?;
+        let run = pool.install(|| -> Result<ThreadRun, BenchError> {
+            let mut s = build(&scene)?;
+            let s0: SolverStats = *s.stats();
+            let start = Instant::now();
+            let mut steps = 0u64;
+            while start.elapsed().as_secs_f64() < seconds || steps < 3 {
+                s.step()?;
+                steps += 1;
+            }
+            let wall = start.elapsed().as_secs_f64();
+            let s1 = *s.stats();
+            let t = threads as Real;
+            Ok(ThreadRun {
+                threads,
+                steps,
+                seconds: wall,
+                particle_steps_per_second: particles as Real * steps as Real / wall,
+                main_pass_pairs_per_second_per_core: (s1.rates_pairs - s0.rates_pairs) as Real
+                    / (s1.rates_seconds - s0.rates_seconds).max(1e-12)
+                    / t,
+                rhs_pairs_per_second_per_core: (s1.rhs_pairs - s0.rhs_pairs) as Real
+                    / (s1.rhs_seconds - s0.rhs_seconds).max(1e-12)
+                    / t,
+            })
+        })?;
+        runs.push(run);
+    }
+    let rate = |r: &ThreadRun| r.steps as Real / r.seconds;
+    let speedup = match (runs.first(), runs.get(1)) {
+        (Some(a), Some(b)) => rate(b) / rate(a),
+        _ => Real::NAN,
+    };
+    Ok(SceneBench {
+        scene: scene.name.clone(),
+        resolution: scene.resolution.particles,
+        integrator: scene.numerics.integrator.name().to_string(),
+        particles,
+        ghosts,
+        bytes_per_particle: held as Real / particles.max(1) as Real,
+        runs,
+        speedup,
+    })
+}
+
+/// The results as a Markdown table (the README's), with the targets.
+pub fn markdown(results: &[SceneBench]) -> String {
+    let mut s = String::from(
+        "| scene | resolution | fluid + ghost particles | particle-steps/s (1 thread) | particle-steps/s (2 threads) | main-pass pairs/s/core (1 / 2 threads) | all RHS pairs/s/core (1 / 2) | heap per fluid particle | speed-up 2/1 |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in results {
+        let one = r.runs.first();
+        let two = r.runs.get(1);
+        let f = |x: Option<&ThreadRun>, g: fn(&ThreadRun) -> Real| {
+            x.map_or("–".to_string(), |x| format!("{:.2e}", g(x)))
+        };
+        s.push_str(&format!(
+            "| {} | {} | {} + {} | {} | {} | {} / {} | {} / {} | {:.0} B | {:.2} |\n",
+            r.scene,
+            r.resolution,
+            r.particles,
+            r.ghosts,
+            f(one, |x| x.particle_steps_per_second),
+            f(two, |x| x.particle_steps_per_second),
+            f(one, |x| x.main_pass_pairs_per_second_per_core),
+            f(two, |x| x.main_pass_pairs_per_second_per_core),
+            f(one, |x| x.rhs_pairs_per_second_per_core),
+            f(two, |x| x.rhs_pairs_per_second_per_core),
+            r.bytes_per_particle,
+            r.speedup
+        ));
+    }
+    s
+}
+
+/// Whether the results meet the targets: (main-pass pairs per core on two threads, speed-up,
+/// memory), each over every scene.
+pub fn targets_met(results: &[SceneBench]) -> (bool, bool, bool) {
+    let pairs = results.iter().all(|r| {
+        r.runs
+            .iter()
+            .all(|t| t.main_pass_pairs_per_second_per_core >= PAIRS_PER_SECOND_PER_CORE_TARGET)
+    });
+    let speed = results.iter().all(|r| r.speedup >= SPEEDUP_TARGET);
+    let memory = results
+        .iter()
+        .all(|r| r.bytes_per_particle <= BYTES_PER_PARTICLE_TARGET);
+    (pairs, speed, memory)
+}
