@@ -488,6 +488,7 @@ fn markdown(
         }
     ));
     s.push_str("![error against wall time](error_vs_runtime.png)\n\n");
+    s.push_str(&summary(cases, modes, table));
     for plan in cases {
         let names = error_names(plan);
         s.push_str(&format!("## {}\n\n", plan.case));
@@ -554,6 +555,60 @@ fn markdown(
             }
         }
     }
+    s
+}
+
+/// The summary table: per case and mode, the plotted error and the wall time at each resolution
+/// (coarse to fine) and the observed order.
+pub fn summary(
+    cases: &[CasePlan],
+    modes: &[Mode],
+    table: &[(RunRecord, BTreeMap<String, Real>)],
+) -> String {
+    let mut s = String::from(
+        "## Summary\n\n| case | error | mode | resolutions | error at each | wall s at each | observed order |\n|---|---|---|---|---|---|---|\n",
+    );
+    for plan in cases {
+        let Some(metric) = error_names(plan).into_iter().next() else {
+            continue;
+        };
+        for mode in modes {
+            let rows: Vec<&(RunRecord, BTreeMap<String, Real>)> = table
+                .iter()
+                .filter(|(r, _)| r.case == plan.case && r.mode == mode.name)
+                .collect();
+            if rows.is_empty() {
+                continue;
+            }
+            let res: Vec<String> = rows.iter().map(|(r, _)| r.resolution.to_string()).collect();
+            let errs: Vec<String> = rows
+                .iter()
+                .map(|(r, e)| match e.get(&metric) {
+                    Some(v) => format!("{v:.2e}"),
+                    None if r.status != "ok" => "failed".into(),
+                    None => "–".into(),
+                })
+                .collect();
+            let walls: Vec<String> = rows
+                .iter()
+                .map(|(r, _)| format!("{:.1}", r.wall_seconds))
+                .collect();
+            let pts: Vec<(u32, Real)> = rows
+                .iter()
+                .filter_map(|(r, e)| e.get(&metric).map(|&v| (r.resolution, v)))
+                .collect();
+            s.push_str(&format!(
+                "| {} | `{metric}` | {} | {} | {} | {} | {} |\n",
+                plan.case,
+                mode.name,
+                res.join(", "),
+                errs.join(", "),
+                walls.join(", "),
+                observed_order(&pts).map_or("–".into(), |p| format!("{p:.2}"))
+            ));
+        }
+    }
+    s.push('\n');
     s
 }
 
