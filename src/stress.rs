@@ -128,20 +128,25 @@ pub fn cases() -> Vec<StressCase> {
             s(&["resolution.particles=32"]),
             (1.0, 3.0),
         ),
-        base(
-            "cylinder_re1e4",
-            "flow past the cylinder at Re = 1e4",
-            "cylinder_re100",
-            s(&["fluid.viscosity=1.0e-4"]),
-            s(&["resolution.particles=8"]),
-            (3.0, 20.0),
-        ),
+        StressCase {
+            // At 20 per D the flow around the flanks (|u| ≈ 2 U, Ma 0.2 at c0 = 10 U) compresses
+            // a particle past the 10 % density guard at t ≈ 2.7; at 8 per D it runs to t = 3.
+            expect: (Expect::Stable, Expect::CleanStop),
+            ..base(
+                "cylinder_re1e4",
+                "flow past the cylinder at Re = 1e4",
+                "cylinder_re100",
+                s(&["fluid.viscosity=1.0e-4"]),
+                s(&["resolution.particles=8"]),
+                (3.0, 20.0),
+            )
+        },
     ];
     for (name, density, what) in [
         (
             "body_density_0.1",
             "100.0",
-            "free box of density ratio 0.1 released 0.3 below the surface",
+            "free box (all DOFs) of density ratio 0.1 released with its top 0.05 under the surface",
         ),
         ("body_density_0.3", "300.0", "density ratio 0.3"),
         ("body_density_0.5", "500.0", "density ratio 0.5"),
@@ -158,8 +163,14 @@ pub fn cases() -> Vec<StressCase> {
         );
         if density == "10000.0" {
             // The box sinks at up to 0.9 g; the fluid squeezed past its corners passes the 10 %
-            // density guard (t ≈ 0.41 s at 10 per width).
+            // density guard (t ≈ 0.41 s at 10 per width, 0.31 s at 20).
             c.expect = (Expect::CleanStop, Expect::CleanStop);
+        } else if density != "1000.0" {
+            // Released just under the surface (its top 0.05 below it), a light box shoots up
+            // (buoyancy (ρ0/ρs − 1) g); at 20 per width the fluid pinched at its upper corner
+            // passes the density guard as it breaks through (t = 0.30, 0.42, 0.48 s for the
+            // ratios 0.1, 0.3, 0.5). At 10 per width all three run.
+            c.expect = (Expect::Stable, Expect::CleanStop);
         }
         v.push(c);
     }
@@ -378,7 +389,7 @@ fn drive(
                 vec![(vr, v.clamp(lo, hi))]
             }
             (Drive::Alternate(_), Some((vr, lo, hi))) => {
-                vec![(vr, if out.calls % 2 == 0 { hi } else { lo })]
+                vec![(vr, if out.calls.is_multiple_of(2) { hi } else { lo })]
             }
             _ => Vec::new(),
         };

@@ -1,6 +1,6 @@
 //! Pictures of a flow: the SPH vorticity ω_i = Σ_j ∇_i W_ij × (u_j − u_i) V_j rasterised by a
 //! Shepard average onto pixels, with the solids' ghosts drawn in grey, written as an 8-bit RGB PNG
-//! (stored-deflate zlib stream, no compression library needed).
+//! (its zlib stream compressed by `miniz_oxide`, a pure-Rust deflate).
 
 use crate::math::{Real, Vector};
 use crate::solver::Solver;
@@ -21,16 +21,6 @@ fn crc32(bytes: &[u8]) -> u32 {
     !c
 }
 
-/// Adler-32 of `bytes` (the zlib trailer).
-fn adler32(bytes: &[u8]) -> u32 {
-    let (mut a, mut b) = (1u32, 0u32);
-    for &x in bytes {
-        a = (a + x as u32) % 65521;
-        b = (b + a) % 65521;
-    }
-    (b << 16) | a
-}
-
 fn chunk(out: &mut Vec<u8>, kind: &[u8; 4], data: &[u8]) {
     out.extend_from_slice(&(data.len() as u32).to_be_bytes());
     let start = out.len();
@@ -47,20 +37,8 @@ pub fn png_rgb(width: usize, height: usize, rgb: &[u8]) -> Vec<u8> {
         raw.push(0); // filter: none
         raw.extend_from_slice(row);
     }
-    // zlib: header, stored deflate blocks of at most 65535 bytes, Adler-32.
-    let mut z = vec![0x78, 0x01];
-    let blocks: Vec<&[u8]> = raw.chunks(65535).collect();
-    for (k, b) in blocks.iter().enumerate() {
-        z.push(u8::from(k + 1 == blocks.len()));
-        let n = b.len() as u16;
-        z.extend_from_slice(&n.to_le_bytes());
-        z.extend_from_slice(&(!n).to_le_bytes());
-        z.extend_from_slice(b);
-    }
-    if blocks.is_empty() {
-        z.extend_from_slice(&[1, 0, 0, 0xff, 0xff]);
-    }
-    z.extend_from_slice(&adler32(&raw).to_be_bytes());
+    // zlib stream (header, deflate, Adler-32) at level 6.
+    let z = miniz_oxide::deflate::compress_to_vec_zlib(&raw, 6);
     let mut out = b"\x89PNG\r\n\x1a\n".to_vec();
     let mut ihdr = Vec::new();
     ihdr.extend_from_slice(&(width as u32).to_be_bytes());
@@ -236,9 +214,8 @@ mod tests {
 
     #[test]
     fn checksums_match_their_definitions() {
-        // The check values of CRC-32/ISO-HDLC and Adler-32 for "123456789".
+        // The check value of CRC-32/ISO-HDLC for "123456789".
         assert_eq!(crc32(b"123456789"), 0xcbf4_3926);
-        assert_eq!(adler32(b"123456789"), 0x091e_01de);
     }
 
     #[test]
@@ -248,9 +225,19 @@ mod tests {
         assert_eq!(&img[12..16], b"IHDR");
         assert_eq!(u32::from_be_bytes(img[16..20].try_into().unwrap()), 300);
         assert_eq!(&img[img.len() - 8..img.len() - 4], b"IEND");
-        // Stored blocks: the raw rows plus 5 bytes a block, zlib header and trailer.
-        let raw = 300 * (3 * 300 + 1);
-        assert!(img.len() > raw && img.len() < raw + 200);
+        // The IDAT stream inflates back to the filtered rows.
+        let len = u32::from_be_bytes(img[33..37].try_into().unwrap()) as usize;
+        assert_eq!(&img[37..41], b"IDAT");
+        let rows = miniz_oxide::inflate::decompress_to_vec_zlib(&img[41..41 + len]).unwrap();
+        assert_eq!(rows.len(), 300 * (3 * 300 + 1));
+        assert!(rows
+            .chunks(901)
+            .all(|r| r[0] == 0 && r[1..].iter().all(|&b| b == 200)));
+        assert!(
+            img.len() < 10_000,
+            "a flat image compresses: {} bytes",
+            img.len()
+        );
     }
 
     #[test]
