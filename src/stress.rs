@@ -233,8 +233,11 @@ pub fn cases() -> Vec<StressCase> {
     });
     v.push(StressCase {
         probe: Some([5.366 - 0.05, 0.2]),
-        // The jet meets the far wall at Ma ≈ 0.25 (c0 = 10 sqrt(2 g a)): the water-hammer jump
-        // Δρ/ρ0 ≈ Ma passes the 10 % density guard, which stops the run cleanly.
+        // Quick (20 per a): the jet meets the far wall at Ma ≈ 0.25 (c0 = 10 sqrt(2 g a)) and
+        // the water-hammer jump Δρ/ρ0 ≈ Ma passes the 10 % density guard at t ≈ 0.86. Full (80 per
+        // a): a particle pinched between the left wall and the column's falling top corner passes
+        // the guard first, at t ≈ 0.11–0.13; with shifting off that run passes t = 0.2 (an open
+        // point, docs/ARCHITECTURE.md).
         expect: (Expect::CleanStop, Expect::CleanStop),
         ..base(
             "dam_break_impact",
@@ -427,12 +430,12 @@ fn drive(
                 out.max_mach = out.max_mach.max(d.max_speed_over_c0);
                 if let Some(p) = case.probe {
                     peak = peak.max(probe_pressure(&sim, Vector::new(p[0], p[1])));
+                    if g > 0.0 {
+                        out.probe_peak = Some(peak / (rho0 * g * a));
+                    }
                 }
             }
         }
-    }
-    if case.probe.is_some() && g > 0.0 {
-        out.probe_peak = Some(peak / (rho0 * g * a));
     }
     if out.max_mach > 0.1 {
         out.flags.push(format!(
