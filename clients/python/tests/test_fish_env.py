@@ -82,11 +82,19 @@ def _run_example(server, name, *args):
     )
 
 
-def test_the_pi_example_runs_and_plots(server, tmp_path):
+def test_the_pi_example_reaches_its_target_speed(server, tmp_path):
+    """The closed-loop PI example holds 0.05 L/T on fish_control (12 per L, all DOFs free) within
+    10 % by its time budget of 14 periods (measured: 0.0527 L/T at t = 14.1, about 70 s on 2 cores)."""
+    import re
+
     png = tmp_path / "pi.png"
-    out = _run_example(server, "fish_pi_speed.py", "--resolution", "12", "--periods", "0.5", "--png", str(png))
+    out = _run_example(server, "fish_pi_speed.py", "--resolution", "12", "--periods", "14", "--target", "0.05", "--png", str(png))
     assert out.returncode == 0, out.stderr
-    assert "final speed" in out.stdout
+    assert "discarded" not in out.stdout, out.stdout
+    m = re.search(r"final speed ([-+0-9.e]+) \(target ([0-9.e]+)", out.stdout)
+    assert m, out.stdout
+    final, target = float(m.group(1)), float(m.group(2))
+    assert abs(final - target) <= 0.1 * target, out.stdout
     assert png.stat().st_size > 1000
 
 
