@@ -126,9 +126,13 @@ enum Command {
     /// Throughput, memory and 2-thread speed-up on TGV (N = 100), the dam break (40 per a) and
     /// fish_control: particles, particle-steps/s, pair interactions/s per core, heap per particle.
     Bench {
-        /// Wall seconds of timed steps per scene and thread count.
-        #[arg(long, default_value_t = 5.0)]
+        /// Wall seconds of one timed segment.
+        #[arg(long, default_value_t = 2.0)]
         seconds: f64,
+        /// Timed segments per scene and thread count, alternating between 1 and 2 threads; the
+        /// best of each counts (this VM shares its cores).
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
         /// Only these scenes (comma-separated; default: all three).
         #[arg(long, value_delimiter = ',')]
         scenes: Vec<String>,
@@ -457,7 +461,7 @@ fn print_report(r: &ValidationReport) {
     }
 }
 
-fn bench(seconds: f64, only: &[String], json: bool) -> Result<()> {
+fn bench(seconds: f64, repeats: usize, only: &[String], json: bool) -> Result<()> {
     use sph_cosim::report::bench::{self, BENCH_SCENES};
     if !(seconds.is_finite() && seconds > 0.0) {
         bail!("--seconds must be finite and > 0");
@@ -473,9 +477,11 @@ fn bench(seconds: f64, only: &[String], json: bool) -> Result<()> {
         .iter()
         .filter(|(n, _)| only.is_empty() || only.iter().any(|o| o == n))
     {
-        eprintln!("bench: {name} ({seconds} s on 1 thread, then on 2) ...");
+        eprintln!(
+            "bench: {name} ({repeats} segments of {seconds} s on 1 thread and on 2, alternating) ..."
+        );
         let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
-        let r = bench::bench_scene(name, &o, seconds, &heap_bytes)
+        let r = bench::bench_scene(name, &o, seconds, repeats, &heap_bytes)
             .with_context(|| format!("benchmarking {name}"))?;
         eprintln!(
             "bench: {name}: {} particles, speed-up {:.2}, {:.0} B per particle",
@@ -617,9 +623,10 @@ fn main() -> Result<()> {
         Command::Serve(args) => serve(args),
         Command::Bench {
             seconds,
+            repeats,
             scenes,
             json,
-        } => bench(seconds, &scenes, json),
+        } => bench(seconds, repeats, &scenes, json),
         Command::Stress {
             quick,
             cases,
