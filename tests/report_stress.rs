@@ -1,6 +1,7 @@
 //! `sph-cosim report --quick` and `sph-cosim stress --quick`, as CI runs them: the report writes its
 //! three files with every validation case and both integrators; every stress case ends as the
-//! envelope table expects (stable, or a clean DISCARD with the last good state kept).
+//! envelope table expects (stable, or a clean DISCARD with the last good state kept); `bench --json`
+//! reports its figures.
 
 use std::process::Command;
 
@@ -107,4 +108,43 @@ fn stress_quick_ends_every_case_as_the_envelope_expects() {
         }
     }
     assert!(stops >= 1, "the compressible case must stop cleanly");
+}
+
+#[test]
+fn bench_reports_throughput_memory_and_speedup() {
+    let o = sph(&[
+        "bench",
+        "--seconds",
+        "0.05",
+        "--repeats",
+        "1",
+        "--scenes",
+        "dam_break",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_str(&String::from_utf8_lossy(&o.stdout)).expect("one JSON array");
+    let r = &v[0];
+    assert_eq!(r["scene"], "dam_break");
+    assert!(r["particles"].as_u64().unwrap_or(0) > 1000);
+    assert!(r["ghosts"].as_u64().unwrap_or(0) > 0);
+    // The heap a solver holds: at least its particle arrays, far below 100 kB per particle.
+    let bytes = r["bytes_per_particle"].as_f64().unwrap_or(0.0);
+    assert!(bytes > 50.0 && bytes < 1.0e5, "{bytes}");
+    let runs = r["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 2);
+    for (run, threads) in runs.iter().zip([1, 2]) {
+        assert_eq!(run["threads"], threads);
+        assert!(
+            run["main_pass_pairs_per_second_per_core"]
+                .as_f64()
+                .unwrap_or(0.0)
+                > 0.0
+        );
+    }
+    assert!(r["speedup"].as_f64().is_some_and(|s| s > 0.0));
+    let bad = sph(&["bench", "--scenes", "nope"]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("unknown bench scene"));
 }
