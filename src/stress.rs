@@ -446,20 +446,19 @@ fn drive(
     Ok("stable")
 }
 
-/// The Shepard mean of the fluid pressure p = c0²(ρ − ρ0) + p_b within 2h of `x` (0 without
-/// fluid there).
+/// The Shepard mean of the fluid pressure (the equation of state, spec §2) within 2h of `x` (0
+/// without fluid there). A scan of all particles once per communication step, not per solver step.
 fn probe_pressure(sim: &Simulation, x: Vector) -> Real {
     let s = sim.solver();
     let p = s.particles();
     let kernel = s.kernel();
-    let f = &sim.scene().fluid;
+    let fluid = &s.config().fluid;
     let (mut num, mut den) = (0.0, 0.0);
-    for (k, xj) in p.pos.iter().enumerate() {
+    for (xj, &rho) in p.pos.iter().zip(&p.rho) {
         let r = (xj - x).norm();
         if r < kernel.support() {
             let w = kernel.value(r);
-            num += w
-                * (f.sound_speed * f.sound_speed * (p.rho[k] - f.density) + f.background_pressure);
+            num += w * crate::sph::eos::pressure(fluid, rho);
             den += w;
         }
     }

@@ -10,35 +10,50 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::chart::{grid_png, Panel, Series};
-use super::validation::{run_case, ValidationOptions, CASES};
+use super::validation::{run_case, ValidationOptions};
 use crate::math::Real;
+use crate::solver::Integrator;
 
-/// A way of running every case: a name and the scene overrides it applies.
+/// A way of running every case: a name, its integrator and the further scene overrides it applies.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Mode {
     /// Name in the tables and the legend.
     pub name: &'static str,
-    /// Scene overrides (`key=value`).
+    /// The integrator.
+    pub integrator: Integrator,
+    /// Further scene overrides (`key=value`).
     pub overrides: &'static [&'static str],
+}
+
+impl Mode {
+    /// Every override of the mode, the integrator's first.
+    fn all_overrides(&self) -> Vec<String> {
+        std::iter::once(format!(
+            "numerics.integrator=\"{}\"",
+            self.integrator.name()
+        ))
+        .chain(self.overrides.iter().map(|s| s.to_string()))
+        .collect()
+    }
 }
 
 /// RK4 (spec §5, CFL 1).
 pub const RK4: Mode = Mode {
     name: "rk4",
-    overrides: &["numerics.integrator=\"rk4\""],
+    integrator: Integrator::Rk4,
+    overrides: &[],
 };
 /// The cheaper symplectic leapfrog (CFL 0.35, one right-hand side per step).
 pub const LEAPFROG: Mode = Mode {
     name: "leapfrog",
-    overrides: &["numerics.integrator=\"leapfrog\""],
+    integrator: Integrator::Leapfrog,
+    overrides: &[],
 };
 /// RK4 with plain δ-SPH diffusion (no renormalised density gradient in ψ_ij, spec §4).
 pub const RK4_PLAIN_DELTA: Mode = Mode {
     name: "rk4_plain_delta",
-    overrides: &[
-        "numerics.integrator=\"rk4\"",
-        "numerics.density_gradient_correction=false",
-    ],
+    integrator: Integrator::Rk4,
+    overrides: &["numerics.density_gradient_correction=false"],
 };
 
 /// One case of the plan: its resolutions, extra overrides (a shorter run in the quick plan) and
@@ -231,7 +246,7 @@ fn key(plan: &CasePlan, mode: &Mode, res: u32) -> String {
         mode.name.to_string(),
         res.to_string(),
     ];
-    parts.extend(mode.overrides.iter().map(|s| s.to_string()));
+    parts.extend(mode.all_overrides());
     parts.extend(plan.overrides.iter().cloned());
     parts.join("|")
 }
@@ -348,7 +363,7 @@ fn write_cache(path: &Path, results: &Results, cached: &Results) -> Result<(), R
 }
 
 fn run_one(plan: &CasePlan, mode: &Mode, res: u32, key: String) -> RunRecord {
-    let mut overrides: Vec<String> = mode.overrides.iter().map(|s| s.to_string()).collect();
+    let mut overrides = mode.all_overrides();
     overrides.extend(plan.overrides.iter().cloned());
     let options = ValidationOptions {
         resolution: Some(res),
@@ -356,11 +371,6 @@ fn run_one(plan: &CasePlan, mode: &Mode, res: u32, key: String) -> RunRecord {
         overrides,
     };
     let start = std::time::Instant::now();
-    let integrator = if mode.name.starts_with("leapfrog") {
-        "leapfrog"
-    } else {
-        "rk4"
-    };
     match run_case(plan.case, &options, |_, _| {}) {
         Ok(r) => RunRecord {
             key,
@@ -384,7 +394,7 @@ fn run_one(plan: &CasePlan, mode: &Mode, res: u32, key: String) -> RunRecord {
             key,
             case: plan.case.to_string(),
             mode: mode.name.to_string(),
-            integrator: integrator.to_string(),
+            integrator: mode.integrator.name().to_string(),
             resolution: res,
             particles: 0,
             steps: 0,
@@ -642,17 +652,18 @@ fn chart(
     grid_png(&panels, 3, 360, 260)
 }
 
-/// Every case `validate` knows is in both plans.
-pub fn plan_covers_every_case(quick: bool) -> bool {
-    let (cases, _) = plan(quick);
-    CASES
-        .iter()
-        .all(|(name, _)| cases.iter().any(|c| c.case == *name))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::report::validation::CASES;
+
+    /// Every case `validate` knows is in the plan.
+    fn plan_covers_every_case(quick: bool) -> bool {
+        let (cases, _) = plan(quick);
+        CASES
+            .iter()
+            .all(|(name, _)| cases.iter().any(|c| c.case == *name))
+    }
 
     #[test]
     fn both_plans_cover_every_case_with_three_resolutions() {
