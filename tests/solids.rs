@@ -205,9 +205,10 @@ sound_speed = 20.0
 reference_velocity = 1.0
 gravity = [0.0, -9.81]
 [domain]
-min = [0.0, 0.0]
+min = [-0.5, -0.5]
 max = [10.0, 10.0]
 [resolution]
+origin = [0.0, 0.0]
 reference_length = 1.0
 particles = 10
 [[region]]
@@ -221,6 +222,11 @@ position = [5.0, 9.0]
 density = 2000.0
 EXTRA
 motion = { x = "free", y = "free", angle = "free" }
+# The water sits in a tank in the corner, far from the stone (without it, it would fall out of
+# the domain's closed bottom).
+[[body]]
+name = "tank"
+shape = { type = "walls", min = [0.0, 0.0], max = [1.0, 1.5], sides = ["left", "right", "bottom"] }
 [numerics]
 shifting = false
 [time]
@@ -238,7 +244,8 @@ fn fall_scene(extra: &str) -> Scene {
 fn rigid_free_fall_in_vacuum_matches_the_analytic_solution() {
     let scene = fall_scene("");
     let mut s = solver(&scene);
-    s.advance_to(0.2, |_| {}).ok();
+    s.advance_to(0.2, |_| {}).expect("the fall runs to t = 0.2");
+    assert_eq!(s.time(), 0.2, "time reached");
     let b = &s.boundary().unwrap().solids[0];
     let t = s.time();
     assert!(
@@ -355,7 +362,8 @@ fn a_confined_fluid_keeps_its_volume() {
 fn added_mass_relaxation_converges_to_the_physical_acceleration() {
     let scene = fall_scene("angle = 0.3\nadded_mass = [500.0, 1000.0, 10.0]");
     let mut s = solver(&scene);
-    s.advance_to(0.2, |_| {}).ok();
+    s.advance_to(0.2, |_| {}).expect("the fall runs to t = 0.2");
+    assert_eq!(s.time(), 0.2, "time reached");
     let b = &s.boundary().unwrap().solids[0];
     let t = s.time();
     // M = 500, m_a up to 1000: the error shrinks by 2/3 or faster at every stage.
