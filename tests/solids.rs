@@ -296,9 +296,21 @@ end = 0.2
     let scene = Scene::from_toml(src).unwrap();
     let mut s = solver(&scene);
     let b0 = s.boundary().unwrap().clone();
+    let ke0 = s.particles().kinetic_energy();
+    // The work the paddle does on the fluid, W = ∫ P dt (P at the step's last stage), and the
+    // largest gap between P and −(F·V + T ω) from the paddle's own kinematics.
+    let (mut work, mut gap, mut scale) = (0.0, 0.0f64, 0.0f64);
     for k in 1..=5 {
         let t = 0.02 * k as Real;
-        s.advance_to(t, |_| {}).unwrap();
+        s.advance_to(t, |s| {
+            let loads = s.body_loads(1).unwrap();
+            let st = s.boundary().unwrap().solids[1].state;
+            let rigid = -(loads.force.dot(&st.vel) + loads.torque * st.omega);
+            gap = gap.max((loads.power - rigid).abs());
+            scale = scale.max(loads.power.abs());
+            work += loads.power * s.last_dt();
+        })
+        .unwrap();
         let b = s.boundary().unwrap();
         let st = b.solids[1].state;
         let w = 2.0 * PI * 2.0;
@@ -317,8 +329,21 @@ end = 0.2
         let expect = st.pos + Vector::new(c * arm0.x - sn * arm0.y, sn * arm0.x + c * arm0.y);
         assert!((g - expect).norm() < 1e-12);
     }
-    // The moving paddle does work on the fluid.
-    assert!(s.body_loads(1).unwrap().power.is_finite());
+    // The moving paddle does work on the fluid: its power is the rigid-body −(F·V + T ω) of its
+    // prescribed motion, the work over the run is positive, and the fluid, at rest at t = 0, holds
+    // at most that work as kinetic energy (the rest is dissipated or stored in compression).
+    let ke = s.particles().kinetic_energy() - ke0;
+    println!("paddle: work {work:e}, fluid kinetic energy {ke:e}, |P - rigid| <= {gap:e} (|P| <= {scale:e})");
+    assert!(gap <= 1e-9 * scale, "power {gap:e} from −(F·V + T ω)");
+    assert!(work > 0.0, "work done on the fluid {work:e}");
+    assert!(
+        ke > 0.0 && ke <= 1.05 * work,
+        "kinetic energy {ke:e} against work {work:e}"
+    );
+    assert!(
+        ke >= 0.0 * work,
+        "kinetic energy {ke:e} against work {work:e}"
+    );
 }
 
 /// A confined fluid (the lid-driven cavity: solids, no free surface) keeps its initial volume
