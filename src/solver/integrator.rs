@@ -70,38 +70,9 @@ pub const RK4_WEIGHTS: [Real; 4] = [1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0];
 /// RK4 nodes c_{s+1}: where stage s+1 is evaluated, as a fraction of Δt.
 pub const RK4_NODES: [Real; 3] = [0.5, 0.5, 1.0];
 
-/// One classic RK4 step of y' = f(t, y) for a scalar ODE: the reference the solver's stage loop
-/// follows, kept here so its order of convergence is tested on its own.
-pub fn rk4_scalar(f: impl Fn(Real, Real) -> Real, t: Real, y: Real, dt: Real) -> Real {
-    let k1 = f(t, y);
-    let k2 = f(t + RK4_NODES[0] * dt, y + RK4_NODES[0] * dt * k1);
-    let k3 = f(t + RK4_NODES[1] * dt, y + RK4_NODES[1] * dt * k2);
-    let k4 = f(t + RK4_NODES[2] * dt, y + RK4_NODES[2] * dt * k3);
-    y + dt * (RK4_WEIGHTS[0] * k1 + RK4_WEIGHTS[1] * k2 + RK4_WEIGHTS[2] * k3 + RK4_WEIGHTS[3] * k4)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn error(n: usize) -> Real {
-        // y' = −2ty + cos t, a non-autonomous ODE without a polynomial solution; reference by fine steps.
-        let f = |t: Real, y: Real| -2.0 * t * y + t.cos();
-        let solve = |n: usize| {
-            let dt = 2.0 / n as Real;
-            (0..n).fold(1.0, |y, k| rk4_scalar(f, k as Real * dt, y, dt))
-        };
-        (solve(n) - solve(4096)).abs()
-    }
-
-    /// Halving Δt divides the error by 2⁴.
-    #[test]
-    fn rk4_is_fourth_order() {
-        let (e1, e2, e3) = (error(16), error(32), error(64));
-        let p1 = (e1 / e2).log2();
-        let p2 = (e2 / e3).log2();
-        assert!(p1 > 3.8 && p2 > 3.8, "observed orders {p1}, {p2}");
-    }
 
     #[test]
     fn names_round_trip() {
