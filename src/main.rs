@@ -437,7 +437,12 @@ fn print_report(r: &ValidationReport) {
         r.particles, r.steps, r.end_time, r.wall_seconds
     );
     for (k, v) in &r.metrics {
-        println!("  {k:<36} {v:.6e}");
+        let note = if sph_cosim::report::runtime::is_self_convergence(k) {
+            "  (self-convergence: change against a coarser run, not an error)"
+        } else {
+            ""
+        };
+        println!("  {k:<36} {v:.6e}{note}");
     }
     println!(
         "  performance: {:.3e} pair interactions/s per core, {:.3e} particle-steps/s",

@@ -484,6 +484,22 @@ pub fn derived(cases: &[CasePlan], runs: &[RunRecord]) -> Vec<(RunRecord, BTreeM
         .collect()
 }
 
+/// Whether a figure is a self-convergence figure: a relative change between two runs of the same
+/// case (`speed_change_per_resolution`, `<name>_change_from_finest`), not an error against a
+/// reference. It is labelled as such and gets no observed order.
+pub fn is_self_convergence(name: &str) -> bool {
+    name == "speed_change_per_resolution" || name.ends_with("_change_from_finest")
+}
+
+/// A figure's name as the report's tables show it.
+fn label(name: &str) -> String {
+    if is_self_convergence(name) {
+        format!("{name} (self-convergence)")
+    } else {
+        name.to_string()
+    }
+}
+
 /// The error names of a case, in order: the plan's metrics, then the self-convergence ones.
 fn error_names(plan: &CasePlan) -> Vec<String> {
     plan.errors
@@ -528,7 +544,11 @@ fn markdown(
     s.push_str("# Error against run time\n\n");
     s.push_str(&format!(
         "Plan `{}`, {} threads on {}. Written by `sph-cosim report{}` (release build). Wall \
-         seconds include the set-up. `observed order` p fits e ~ N^-p over the resolutions N.\n\n",
+         seconds include the set-up. `observed order` p fits e ~ N^-p over the resolutions N, for \
+         errors against a reference only. Figures marked (self-convergence) are the relative \
+         change between two runs of the same case (`speed_change_per_resolution`: against the \
+         run at 2/3 of the resolution; `*_change_from_finest`: against the finest run of the \
+         plan); they are not errors and have no order.\n\n",
         results.plan,
         results.threads,
         results.machine,
@@ -548,7 +568,7 @@ fn markdown(
         }
         s.push_str("| resolution | mode | integrator | particles | steps | wall s |");
         for n in &names {
-            s.push_str(&format!(" {n} |"));
+            s.push_str(&format!(" {} |", label(n)));
         }
         s.push_str(" status |\n|---|---|---|---|---|---|");
         for _ in &names {
@@ -585,6 +605,7 @@ fn markdown(
         for mode in modes {
             let orders: Vec<String> = names
                 .iter()
+                .filter(|n| !is_self_convergence(n))
                 .map(|n| {
                     let pts: Vec<(u32, Real)> = table
                         .iter()
@@ -617,7 +638,7 @@ pub fn summary(
     table: &[(RunRecord, BTreeMap<String, Real>)],
 ) -> String {
     let mut s = String::from(
-        "## Summary\n\n| case | error | mode | resolutions | error at each | wall s at each | observed order |\n|---|---|---|---|---|---|---|\n",
+        "## Summary\n\n| case | figure | mode | resolutions | value at each | wall s at each | observed order |\n|---|---|---|---|---|---|---|\n",
     );
     for plan in cases {
         let Some(metric) = error_names(plan).into_iter().next() else {
@@ -648,14 +669,23 @@ pub fn summary(
                 .iter()
                 .filter_map(|(r, e)| e.get(&metric).map(|&v| (r.resolution, v)))
                 .collect();
+            let order = if is_self_convergence(&metric) {
+                "– (self-convergence)".to_string()
+            } else {
+                observed_order(&pts).map_or("–".into(), |p| format!("{p:.2}"))
+            };
             s.push_str(&format!(
-                "| {} | `{metric}` | {} | {} | {} | {} | {} |\n",
+                "| {} | `{metric}`{} | {} | {} | {} | {} | {order} |\n",
                 plan.case,
+                if is_self_convergence(&metric) {
+                    " (self-convergence)"
+                } else {
+                    ""
+                },
                 mode.name,
                 res.join(", "),
                 errs.join(", "),
                 walls.join(", "),
-                observed_order(&pts).map_or("–".into(), |p| format!("{p:.2}"))
             ));
         }
     }
@@ -675,7 +705,7 @@ fn chart(
             Panel {
                 title: plan.case.to_string(),
                 x_label: "wall time (s)".into(),
-                y_label: metric.clone(),
+                y_label: label(&metric),
                 series: modes
                     .iter()
                     .map(|m| Series {
