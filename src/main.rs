@@ -75,13 +75,27 @@ enum Command {
     /// Run a validation case and compare it with its reference.
     Validate {
         /// Case name (`sph-cosim scenes` lists them): taylor_green, elliptical_drop, hydrostatic,
-        /// dam_break, cavity, floating_body, cylinder_re100, fish_free, fish_tethered.
-        case: String,
+        /// dam_break, cavity, floating_body, cylinder_re100, fish_free, fish_tethered. With
+        /// `--update-baselines` or `--check-baselines`: only that case's entries (default: all).
+        #[arg(required_unless_present_any = ["update_baselines", "check_baselines"])]
+        case: Option<String>,
         #[command(flatten)]
         options: SceneOptions,
         /// Print exactly one JSON object on stdout.
-        #[arg(long)]
+        #[arg(long, conflicts_with_all = ["update_baselines", "check_baselines"])]
         json: bool,
+        /// Rerun the baseline entries (of CASE) and rewrite their values in the baseline file,
+        /// keeping each metric's kind and tolerance; with CASE and --resolution, that run's
+        /// entry (added if new). Prints every figure that moved.
+        #[arg(long, conflicts_with = "check_baselines")]
+        update_baselines: bool,
+        /// Rerun the baseline entries (of CASE) and check them as the test command does; exits
+        /// 1 naming every metric outside its tolerance.
+        #[arg(long)]
+        check_baselines: bool,
+        /// The baseline file.
+        #[arg(long, value_name = "FILE", default_value = "tests/baselines.toml")]
+        baselines: std::path::PathBuf,
     },
     /// List the built-in scenes and validation cases.
     Scenes,
@@ -426,6 +440,158 @@ fn run(
     result.map(|_| ()).map_err(anyhow::Error::from)
 }
 
+/// `validate --update-baselines` and `validate --check-baselines`: reruns the entries of `case`
+/// (all without one) and rewrites or checks them. With `--resolution` (and a case), only that
+/// run's entry, which an update adds when it is new.
+fn baseline_command(
+    path: &std::path::Path,
+    case: Option<&str>,
+    options: SceneOptions,
+    update: bool,
+) -> Result<()> {
+    use sph_cosim::report::baseline::{Baselines, Entry};
+    let mut file = if update && !path.exists() {
+        Baselines::default()
+    } else {
+        Baselines::read(path)?
+    };
+    let selected: Vec<usize> = match (case, options.resolution) {
+        (Some(case), Some(resolution)) => {
+            let integrator = match &options.integrator {
+                Some(name) => parse_integrator(&Some(name.clone()))?
+                    .map_or("rk4", Integrator::name)
+                    .to_string(),
+                None => Scene::load(case, &[])?
+                    .numerics
+                    .integrator
+                    .name()
+                    .to_string(),
+            };
+            let wanted = Entry {
+                case: case.to_string(),
+                resolution,
+                integrator,
+                overrides: options.set.clone(),
+                metrics: Default::default(),
+            };
+            let found = file.entries.iter().position(|e| {
+                e.case == wanted.case
+                    && e.resolution == wanted.resolution
+                    && e.integrator == wanted.integrator
+                    && e.overrides == wanted.overrides
+            });
+            match found {
+                Some(k) => vec![k],
+                None if update => {
+                    file.entries.push(wanted);
+                    vec![file.entries.len() - 1]
+                }
+                None => bail!("{}: no entry {}", path.display(), wanted.label()),
+            }
+        }
+        (None, Some(_)) => bail!("--resolution with a baseline command needs a CASE"),
+        _ => {
+            if options.integrator.is_some() || !options.set.is_empty() {
+                bail!(
+                    "--integrator and --set with a baseline command need a CASE and --resolution"
+                );
+            }
+            if let Some(c) = case {
+                if !CASES.iter().any(|(n, _)| *n == c) {
+                    bail!("unknown validation case `{c}`");
+                }
+            }
+            (0..file.entries.len())
+                .filter(|&k| case.is_none_or(|c| file.entries[k].case == c))
+                .collect()
+        }
+    };
+    if selected.is_empty() {
+        bail!(
+            "{}: no entries{}",
+            path.display(),
+            case.map(|c| format!(" of {c}")).unwrap_or_default()
+        );
+    }
+    let started = Instant::now();
+    let mut failures = Vec::new();
+    for (n, &k) in selected.iter().enumerate() {
+        let entry = file.entries[k].clone();
+        eprintln!(
+            "baseline [{}/{}] {} ...",
+            n + 1,
+            selected.len(),
+            entry.label()
+        );
+        let report = entry.run()?;
+        let violations = entry.check(&report);
+        eprintln!(
+            "baseline [{}/{}] {}: {} metrics, {} outside their tolerance, {:.1} s",
+            n + 1,
+            selected.len(),
+            entry.label(),
+            report.metrics.len(),
+            violations.len(),
+            report.wall_seconds
+        );
+        if update {
+            let fresh = entry.updated(&report);
+            for (name, g) in &fresh.metrics {
+                match entry.metrics.get(name) {
+                    Some(old) if old.value.to_bits() == g.value.to_bits() => {}
+                    Some(old) => println!(
+                        "  {}: {name} {:.6e} -> {:.6e}{}",
+                        entry.label(),
+                        old.value,
+                        g.value,
+                        if old.admits(g.value) {
+                            ""
+                        } else {
+                            " (outside the old tolerance)"
+                        }
+                    ),
+                    None => println!("  {}: {name} new {:.6e}", entry.label(), g.value),
+                }
+            }
+            for name in entry
+                .metrics
+                .keys()
+                .filter(|n| !fresh.metrics.contains_key(*n))
+            {
+                println!("  {}: {name} dropped (no longer printed)", entry.label());
+            }
+            file.entries[k] = fresh;
+        } else {
+            for v in &violations {
+                println!("FAIL {v}");
+            }
+            failures.extend(violations);
+        }
+    }
+    if update {
+        file.write(path)?;
+        println!(
+            "wrote {} ({} entries rerun in {:.1} s)",
+            path.display(),
+            selected.len(),
+            started.elapsed().as_secs_f64()
+        );
+        Ok(())
+    } else if failures.is_empty() {
+        println!(
+            "baselines: {} entries within their tolerances ({:.1} s)",
+            selected.len(),
+            started.elapsed().as_secs_f64()
+        );
+        Ok(())
+    } else {
+        bail!(
+            "{} metrics outside their baseline tolerance",
+            failures.len()
+        )
+    }
+}
+
 fn print_report(r: &ValidationReport) {
     println!(
         "validation {} (resolution {}, {}, {} threads)",
@@ -608,7 +774,16 @@ fn main() -> Result<()> {
             case,
             options,
             json,
+            update_baselines,
+            check_baselines,
+            baselines,
         } => {
+            if update_baselines || check_baselines {
+                return baseline_command(&baselines, case.as_deref(), options, update_baselines);
+            }
+            let Some(case) = case else {
+                bail!("validate needs a CASE");
+            };
             let opts = options.validation()?;
             let mut progress = None;
             let report = run_case(&case, &opts, |s, end| {

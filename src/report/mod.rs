@@ -1,6 +1,7 @@
 //! Validation cases and reports: each case runs a scene, measures its error against the reference
 //! and its wall time.
 
+pub mod baseline;
 pub mod bench;
 pub mod chart;
 pub mod cylinder;
