@@ -32,6 +32,42 @@ impl Expect {
     }
 }
 
+/// Half-width of the window around a recorded stop time, as a fraction of it: a clean stop
+/// earlier or later than this fails the case.
+pub const STOP_WINDOW: Real = 0.15;
+
+/// What a case claims of one plan's run besides its outcome; [`judge`] checks it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Claim {
+    /// Session time reached by a clean stop: within `[lo, hi]` (a stable run reaches its end).
+    pub stop_window: Option<(Real, Real)>,
+    /// Upper bound on the largest |ρ/ρ0 − 1| after a completed step.
+    pub max_density_deviation: Real,
+    /// Upper bound on the largest max |u|/c0 after a completed step.
+    pub max_mach: Real,
+}
+
+impl Claim {
+    /// A stable run to the end with these bounds.
+    pub fn stable(max_density_deviation: Real, max_mach: Real) -> Self {
+        Self {
+            stop_window: None,
+            max_density_deviation,
+            max_mach,
+        }
+    }
+
+    /// A clean stop recorded at session time `at` (window ± [`STOP_WINDOW`]), with these bounds
+    /// on the diagnostics before it.
+    pub fn stop(at: Real, max_density_deviation: Real, max_mach: Real) -> Self {
+        Self {
+            stop_window: Some((at * (1.0 - STOP_WINDOW), at * (1.0 + STOP_WINDOW))),
+            max_density_deviation,
+            max_mach,
+        }
+    }
+}
+
 /// What the controller sends at each communication step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Drive {
@@ -67,6 +103,28 @@ pub struct StressCase {
     pub probe: Option<[Real; 2]>,
     /// Expected outcome (quick, full).
     pub expect: (Expect, Expect),
+    /// The recorded envelope (quick, full): stop window and diagnostic bounds.
+    pub claims: (Claim, Claim),
+}
+
+impl StressCase {
+    /// The expected outcome and the claims of one plan.
+    pub fn plan(&self, quick: bool) -> (Expect, Claim) {
+        if quick {
+            (self.expect.0, self.claims.0)
+        } else {
+            (self.expect.1, self.claims.1)
+        }
+    }
+
+    /// The plan's simulated time.
+    pub fn duration(&self, quick: bool) -> Real {
+        if quick {
+            self.duration.0
+        } else {
+            self.duration.1
+        }
+    }
 }
 
 /// The suite.
@@ -84,6 +142,7 @@ pub fn cases() -> Vec<StressCase> {
             drive: Drive::None,
             probe: None,
             expect: (Expect::Stable, Expect::Stable),
+            claims: (UNRECORDED, UNRECORDED),
         };
     let body = |density: &str| {
         s(&[
@@ -265,7 +324,102 @@ pub fn cases() -> Vec<StressCase> {
             (0.8, 2.0),
         )
     });
+    for c in &mut v {
+        if let Some(claims) = recorded(c.name) {
+            c.claims = claims;
+        }
+    }
     v
+}
+
+/// The claims of a case missing from [`recorded`]: bounds no run meets, so it fails until its
+/// envelope is measured and recorded.
+const UNRECORDED: Claim = Claim {
+    stop_window: Some((0.0, 0.0)),
+    max_density_deviation: 0.0,
+    max_mach: 0.0,
+};
+
+/// The recorded envelope (quick plan, full plan), measured with `sph-cosim stress --quick` and
+/// `sph-cosim stress` on this project's machine (README, "Stability envelope"): the stop time of a
+/// clean stop, and bounds on the largest density deviation and Mach number a little above the
+/// measured ones (about 20 % and rounded up), so that a change that makes a case noticeably more
+/// compressed or faster fails.
+fn recorded(name: &str) -> Option<(Claim, Claim)> {
+    let (stable, stop) = (Claim::stable, Claim::stop);
+    Some(match name {
+        "stiff_c0_40U" => (stable(0.0024, 0.03), stable(0.008, 0.031)),
+        "compressible_c0_4U" => (stop(0.206, 0.088, 0.24), stop(0.195, 0.1, 0.28)),
+        "taylor_green_re1e4" => (stable(0.024, 0.12), stable(0.029, 0.13)),
+        "taylor_green_re1e5" => (stable(0.024, 0.13), stable(0.03, 0.13)),
+        "cylinder_re1e4" => (stable(0.036, 0.2), stop(2.7, 0.044, 0.38)),
+        "body_density_0.1" => (stable(0.086, 0.22), stop(0.286, 0.081, 0.12)),
+        "body_density_0.3" => (stable(0.019, 0.12), stop(0.417, 0.074, 0.11)),
+        "body_density_0.5" => (stable(0.013, 0.049), stop(0.469, 0.071, 0.11)),
+        "body_density_1" => (stable(0.012, 0.012), stable(0.013, 0.011)),
+        "body_density_10" => (stop(0.365, 0.038, 0.14), stop(0.286, 0.064, 0.13)),
+        "body_across_surface" => (stable(0.013, 0.02), stable(0.013, 0.05)),
+        "fish_amplitude_max" => (stable(0.0035, 0.044), stable(0.0085, 0.088)),
+        "fish_frequency_switching" => (stable(0.0021, 0.029), stable(0.0045, 0.042)),
+        "fish_bias_max" => (stable(0.0039, 0.034), stable(0.0066, 0.054)),
+        "fish_step_tenth" => (stable(1e-5, 1e-5), stable(1e-3, 1e-3)),
+        "fish_step_hundredfold" => (stable(0.0017, 0.028), stable(0.003, 0.038)),
+        "dam_break_impact" => (stop(0.858, 0.083, 0.3), stop(0.124, 0.08, 0.2)),
+        "body_drop" => (stop(0.573, 0.046, 0.12), stop(0.443, 0.059, 0.038)),
+        _ => return None,
+    })
+}
+
+/// Checks a finished run against what its case claims for the plan: a stable run reached its
+/// end; a clean stop came after at least one completed communication step and within its window;
+/// the diagnostics stayed within their bounds. Returns one message per broken claim.
+pub fn judge(case: &StressCase, quick: bool, out: &StressOutcome) -> Vec<String> {
+    let (_, claim) = case.plan(quick);
+    let duration = case.duration(quick);
+    let mut broken = Vec::new();
+    match out.outcome.as_str() {
+        "stable" if out.time < duration * (1.0 - 1e-12) => {
+            broken.push(format!(
+                "a stable run ended at t = {} before its end {duration}",
+                out.time
+            ));
+        }
+        "clean stop" => {
+            if out.calls == 0 {
+                broken.push(format!(
+                    "stopped at the first step (t = {}), not inside the run",
+                    out.time
+                ));
+            }
+            match claim.stop_window {
+                Some((lo, hi)) if out.time >= lo && out.time <= hi => {}
+                Some((lo, hi)) => broken.push(format!(
+                    "stopped at t = {:.4}, outside its window [{lo:.4}, {hi:.4}]",
+                    out.time
+                )),
+                None => broken.push(format!(
+                    "stopped at t = {:.4} but no stop is recorded for this plan",
+                    out.time
+                )),
+            }
+        }
+        _ => {}
+    }
+    // A NaN diagnostic is never within its bound.
+    let within = |v: Real, bound: Real| v.is_finite() && v <= bound;
+    if !within(out.max_density_deviation, claim.max_density_deviation) {
+        broken.push(format!(
+            "max |rho/rho0 - 1| = {:.4} above its bound {}",
+            out.max_density_deviation, claim.max_density_deviation
+        ));
+    }
+    if !within(out.max_mach, claim.max_mach) {
+        broken.push(format!(
+            "max Mach {:.4} above its bound {}",
+            out.max_mach, claim.max_mach
+        ));
+    }
+    broken
 }
 
 /// The measured end of a case.
@@ -279,8 +433,12 @@ pub struct StressOutcome {
     pub outcome: String,
     /// The expected outcome of this plan.
     pub expected: String,
-    /// Whether the outcome is allowed and as expected.
+    /// Whether the outcome is allowed and as expected, and every claim holds.
     pub pass: bool,
+    /// The claims of this plan.
+    pub claims: Claim,
+    /// The claims the run broke (see [`judge`]).
+    pub broken: Vec<String>,
     /// The DISCARD's diagnostic, the refusal, or the failure.
     pub message: String,
     /// Fluid particles.
@@ -314,6 +472,8 @@ pub fn run(case: &StressCase, quick: bool, budget: Duration) -> StressOutcome {
             .name()
             .to_string(),
         pass: false,
+        claims: case.plan(quick).1,
+        broken: Vec::new(),
         message: String::new(),
         particles: 0,
         calls: 0,
@@ -340,7 +500,10 @@ pub fn run(case: &StressCase, quick: bool, budget: Duration) -> StressOutcome {
         }
     }
     out.wall_seconds = started.elapsed().as_secs_f64();
-    out.pass = out.outcome == out.expected;
+    if out.outcome == "stable" || out.outcome == "clean stop" {
+        out.broken = judge(case, quick, &out);
+    }
+    out.pass = out.outcome == out.expected && out.broken.is_empty();
     out
 }
 
@@ -472,7 +635,7 @@ fn probe_pressure(sim: &Simulation, x: Vector) -> Real {
 /// The envelope as a Markdown table (the README's).
 pub fn markdown(outcomes: &[StressOutcome], quick: bool) -> String {
     let mut s = format!(
-        "| case | what | particles | outcome ({}) | expected | t reached | steps | max dρ/ρ0 | max Ma | note |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        "| case | what | particles | outcome ({}) | expected | t reached | claimed | steps | max dρ/ρ0 | max Ma | note |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
         if quick { "quick" } else { "full" }
     );
     for o in outcomes {
@@ -483,14 +646,26 @@ pub fn markdown(outcomes: &[StressOutcome], quick: bool) -> String {
         for f in &o.flags {
             note = format!("{f}. {note}");
         }
+        for b in &o.broken {
+            note = format!("BROKEN: {b}. {note}");
+        }
+        let window = match o.claims.stop_window {
+            Some((lo, hi)) => format!("stop in [{lo:.3}, {hi:.3}]"),
+            None => "end".to_string(),
+        };
+        let claimed = format!(
+            "{window}; dρ/ρ0 ≤ {}; Ma ≤ {}",
+            o.claims.max_density_deviation, o.claims.max_mach
+        );
         s.push_str(&format!(
-            "| `{}` | {} | {} | {} | {} | {:.4} | {} | {:.4} | {:.3} | {} |\n",
+            "| `{}` | {} | {} | {} | {} | {:.4} | {} | {} | {:.4} | {:.3} | {} |\n",
             o.name,
             o.what,
             o.particles,
             o.outcome,
             o.expected,
             o.time,
+            claimed,
             o.substeps,
             o.max_density_deviation,
             o.max_mach,
@@ -503,6 +678,64 @@ pub fn markdown(outcomes: &[StressOutcome], quick: bool) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn outcome(
+        case: &StressCase,
+        quick: bool,
+        outcome: &str,
+        time: Real,
+        calls: u64,
+    ) -> StressOutcome {
+        StressOutcome {
+            name: case.name.into(),
+            what: String::new(),
+            outcome: outcome.into(),
+            expected: case.plan(quick).0.name().into(),
+            pass: false,
+            claims: case.plan(quick).1,
+            broken: Vec::new(),
+            message: String::new(),
+            particles: 0,
+            calls,
+            substeps: calls,
+            time,
+            max_density_deviation: 0.01,
+            max_mach: 0.05,
+            probe_peak: None,
+            wall_seconds: 0.0,
+            flags: Vec::new(),
+        }
+    }
+
+    /// A clean stop outside its window, or at the first step, breaks the case's claims; so does
+    /// a stable run that did not reach its end, or a diagnostic above its bound.
+    #[test]
+    fn the_judge_holds_a_case_to_its_window_and_bounds() {
+        let all = cases();
+        let dam = all.iter().find(|c| c.name == "compressible_c0_4U").unwrap();
+        assert!(judge(dam, true, &outcome(dam, true, "clean stop", 0.206, 3)).is_empty());
+        let early = judge(dam, true, &outcome(dam, true, "clean stop", 0.1, 3));
+        assert!(
+            early.len() == 1 && early[0].contains("outside its window"),
+            "{early:?}"
+        );
+        let late = judge(dam, true, &outcome(dam, true, "clean stop", 0.3, 9));
+        assert!(late[0].contains("outside its window"), "{late:?}");
+        let first = judge(dam, true, &outcome(dam, true, "clean stop", 0.206, 0));
+        assert!(first[0].contains("first step"), "{first:?}");
+        let mut narrowed = dam.clone();
+        narrowed.claims.0.stop_window = Some((0.1, 0.2));
+        assert!(!judge(&narrowed, true, &outcome(dam, true, "clean stop", 0.206, 3)).is_empty());
+
+        let tg = all.iter().find(|c| c.name == "taylor_green_re1e4").unwrap();
+        assert!(judge(tg, true, &outcome(tg, true, "stable", 1.0, 16)).is_empty());
+        let short = judge(tg, true, &outcome(tg, true, "stable", 0.5, 8));
+        assert!(short[0].contains("before its end"), "{short:?}");
+        let mut hot = outcome(tg, true, "stable", 1.0, 16);
+        hot.max_mach = 0.5;
+        hot.max_density_deviation = Real::NAN;
+        assert_eq!(judge(tg, true, &hot).len(), 2);
+    }
 
     #[test]
     fn the_suite_has_the_cases_the_issue_names() {
@@ -528,6 +761,20 @@ mod tests {
             assert!(names.contains(&n), "{n}");
         }
         for case in &c {
+            assert!(
+                recorded(case.name).is_some(),
+                "{}: no recorded envelope",
+                case.name
+            );
+            for quick in [true, false] {
+                let (expect, claim) = case.plan(quick);
+                assert_eq!(
+                    claim.stop_window.is_some(),
+                    expect == Expect::CleanStop,
+                    "{}: a stop window exactly where a clean stop is expected",
+                    case.name
+                );
+            }
             let mut o = case.overrides.clone();
             o.extend(case.quick_overrides.iter().cloned());
             let src = builtin_source(case.scene).and_then(|s| apply_overrides(s, &o));
