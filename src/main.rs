@@ -523,7 +523,16 @@ fn baseline_command(
             selected.len(),
             entry.label()
         );
-        let report = entry.run()?;
+        let report = match entry.run() {
+            Ok(r) => r,
+            // A check goes on past a failed run (it is one more failure); an update cannot.
+            Err(e) if !update => {
+                println!("FAIL {e}");
+                failures.push(e.to_string());
+                continue;
+            }
+            Err(e) => return Err(e.into()),
+        };
         let violations = entry.check(&report);
         eprintln!(
             "baseline [{}/{}] {}: {} metrics, {} outside their tolerance, {:.1} s",
@@ -565,7 +574,7 @@ fn baseline_command(
             for v in &violations {
                 println!("FAIL {v}");
             }
-            failures.extend(violations);
+            failures.extend(violations.iter().map(ToString::to_string));
         }
     }
     if update {
@@ -586,7 +595,7 @@ fn baseline_command(
         Ok(())
     } else {
         bail!(
-            "{} metrics outside their baseline tolerance",
+            "{} baseline failures (metrics outside their tolerance, failed runs)",
             failures.len()
         )
     }

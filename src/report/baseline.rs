@@ -307,7 +307,7 @@ pub enum BaselineError {
     #[error("{0}")]
     Invalid(String),
     /// An entry's run failed.
-    #[error("{entry}: {source}")]
+    #[error("{entry}: the run failed: {source}")]
     Run {
         /// The entry's label.
         entry: String,
