@@ -414,3 +414,103 @@ fn bench_reports_throughput_memory_and_speedup() {
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("unknown bench scene"));
 }
+
+/// The update path of the regression net: `validate --update-baselines` adds an entry to a new
+/// file and fills in every metric; `--check-baselines` passes on it, and fails naming the entry,
+/// the metric, the baseline, the new value and the tolerance once a baseline is made stricter
+/// than the run; an update then rewrites the value and keeps the tolerance.
+#[test]
+fn baselines_are_written_checked_and_updated_from_the_command_line() {
+    let dir = out_dir("baselines-cli");
+    std::fs::create_dir_all(&dir).expect("dir");
+    let file = dir.join("baselines.toml");
+    let f = file.to_string_lossy().to_string();
+    let entry = [
+        "taylor_green",
+        "--resolution",
+        "12",
+        "--set",
+        "time.end=0.05",
+        "--baselines",
+        &f,
+    ];
+    let o = sph(&[&["validate", "--update-baselines"], &entry[..]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stdout(&o).contains("max_speed_rel_error new"),
+        "{}",
+        stdout(&o)
+    );
+    let text = std::fs::read_to_string(&file).expect("written");
+    let b = sph_cosim::report::baseline::Baselines::parse(&text).expect("parses");
+    assert_eq!(b.entries.len(), 1);
+    let e = &b.entries[0];
+    assert_eq!((e.resolution, e.integrator.as_str()), (12, "rk4"));
+    assert_eq!(e.overrides, ["time.end=0.05"]);
+    let value = e.metrics["max_speed_rel_error"].value;
+    assert!(value > 0.0);
+    let o = sph(&["validate", "--check-baselines", "--baselines", &f]);
+    assert!(o.status.success(), "{}{}", stdout(&o), stderr(&o));
+
+    // A stricter baseline than the run: the check fails and says why.
+    let strict = text.replacen(
+        &format!("max_speed_rel_error = {{ value = {value:?}"),
+        &format!("max_speed_rel_error = {{ value = {:?}", value / 2.0),
+        1,
+    );
+    assert_ne!(strict, text);
+    std::fs::write(&file, strict).expect("write");
+    let o = sph(&["validate", "--check-baselines", "--baselines", &f]);
+    assert!(!o.status.success());
+    let out = stdout(&o);
+    let line = out
+        .lines()
+        .find(|l| l.starts_with("FAIL") && l.contains("max_speed_rel_error"))
+        .unwrap_or_else(|| panic!("no failure line:\n{out}"));
+    assert!(
+        line.contains("taylor_green --resolution 12 --integrator rk4 --set time.end=0.05")
+            && line.contains("baseline")
+            && line.contains("tolerance 0.05"),
+        "{line}"
+    );
+    // The update restores the measured value; a check passes again.
+    let o = sph(&[
+        "validate",
+        "--update-baselines",
+        "taylor_green",
+        "--baselines",
+        &f,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stdout(&o).contains("outside the old tolerance"),
+        "{}",
+        stdout(&o)
+    );
+    let again = std::fs::read_to_string(&file).expect("read");
+    assert_eq!(
+        again, text,
+        "the update gives back the file as first written"
+    );
+    let o = sph(&["validate", "--check-baselines", "--baselines", &f]);
+    assert!(o.status.success());
+
+    // Errors: a check without the file, an update of a case with no entries.
+    let missing = dir.join("none.toml").to_string_lossy().to_string();
+    let o = sph(&["validate", "--check-baselines", "--baselines", &missing]);
+    assert!(!o.status.success() && stderr(&o).contains("none.toml"));
+    let o = sph(&[
+        "validate",
+        "--update-baselines",
+        "cavity",
+        "--baselines",
+        &f,
+    ]);
+    assert!(!o.status.success() && stderr(&o).contains("no entries of cavity"));
+    let o = sph(&["validate", "--json"]);
+    assert!(
+        !o.status.success(),
+        "a CASE is needed without a baseline flag"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -177,7 +177,7 @@ impl Entry {
         let options = self.options()?;
         run_case(&self.case, &options, |_, _| {}).map_err(|e| BaselineError::Run {
             entry: self.label(),
-            source: Box::new(e),
+            cause: Box::new(e),
         })
     }
 
@@ -296,23 +296,23 @@ pub struct Baselines {
 #[derive(Debug, thiserror::Error)]
 pub enum BaselineError {
     /// The file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: String,
-        /// The cause.
-        source: std::io::Error,
+        /// The cause (in the message, so not also a source).
+        cause: std::io::Error,
     },
     /// The file is not a valid baseline file.
     #[error("{0}")]
     Invalid(String),
     /// An entry's run failed.
-    #[error("{entry}: the run failed: {source}")]
+    #[error("{entry}: the run failed: {cause}")]
     Run {
         /// The entry's label.
         entry: String,
-        /// The cause.
-        source: Box<ValidationError>,
+        /// The cause (in the message, so not also a source).
+        cause: Box<ValidationError>,
     },
 }
 
@@ -354,9 +354,9 @@ impl Baselines {
 
     /// Reads a baseline file.
     pub fn read(path: &Path) -> Result<Self, BaselineError> {
-        let text = std::fs::read_to_string(path).map_err(|source| BaselineError::Io {
+        let text = std::fs::read_to_string(path).map_err(|cause| BaselineError::Io {
             path: path.display().to_string(),
-            source,
+            cause,
         })?;
         Self::parse(&text).map_err(|e| match e {
             BaselineError::Invalid(m) => BaselineError::Invalid(format!("{}: {m}", path.display())),
@@ -417,9 +417,9 @@ impl Baselines {
 
     /// Writes the file.
     pub fn write(&self, path: &Path) -> Result<(), BaselineError> {
-        std::fs::write(path, self.to_toml()?).map_err(|source| BaselineError::Io {
+        std::fs::write(path, self.to_toml()?).map_err(|cause| BaselineError::Io {
             path: path.display().to_string(),
-            source,
+            cause,
         })
     }
 
