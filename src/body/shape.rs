@@ -207,7 +207,13 @@ impl Shape {
     /// the fluid–ghost interface is the surface itself, at any resolution and any placement on the
     /// fluid's lattice. [`Shape::ghost_lattice`]'s band of outside points instead thickens each side
     /// by between 0 and Δx by where the surface falls between lattice rows, which at the rear of a
-    /// foil thinner than Δx is most of its thickness. `None` for shapes other than NACA profiles.
+    /// foil thinner than Δx is most of its thickness.
+    ///
+    /// A circle of radius R gets rings r_m = R − (m + ½)Δx (while r_m > 0 and (m + ½)Δx ≤
+    /// `depth`) of n_m = max(1, round(2π r_m/Δx)) equally spaced ghosts, alternate rings turned by
+    /// half a spacing, so each ghost stands for about Δx × Δx of the ring; the same holds at any
+    /// placement and turns with the body. `None` for the other shapes (their ghosts stay on the
+    /// fluid's lattice).
     pub fn body_fitted_ghosts(
         &self,
         dx: Real,
@@ -215,6 +221,9 @@ impl Shape {
         angle: Real,
         depth: Real,
     ) -> Option<Vec<Vector>> {
+        if let Shape::Circle { radius } = self {
+            return Some(circle_rings(*radius, dx, position, angle, depth));
+        }
         let Shape::Naca {
             chord,
             thickness,
@@ -251,6 +260,29 @@ impl Shape {
         }
         Some(out)
     }
+}
+
+/// The conforming rings of a disc (see [`Shape::body_fitted_ghosts`]), placed at `position` with
+/// `angle`.
+fn circle_rings(radius: Real, dx: Real, position: Vector, angle: Real, depth: Real) -> Vec<Vector> {
+    let mut out = Vec::new();
+    let mut m = 0usize;
+    loop {
+        let below = (m as Real + 0.5) * dx;
+        let r = radius - below;
+        if r <= 0.0 || below > depth {
+            break;
+        }
+        let n = ((2.0 * PI * r / dx).round() as usize).max(1);
+        let step = 2.0 * PI / n as Real;
+        let start = angle + if m % 2 == 1 { 0.5 * step } else { 0.0 };
+        out.extend((0..n).map(|k| {
+            let theta = start + k as Real * step;
+            position + r * Vector::new(theta.cos(), theta.sin())
+        }));
+        m += 1;
+    }
+    out
 }
 
 /// Signed distance to a simple polygon: the distance to the nearest edge, negative inside (even–odd
@@ -340,9 +372,53 @@ mod tests {
         for (a, b) in ghosts.iter().zip(&moved) {
             assert!((b - a - shift).norm() < 1e-12);
         }
-        assert!(Shape::Circle { radius: 1.0 }
-            .body_fitted_ghosts(dx, Vector::zeros(), 0.0, 4.0 * dx)
-            .is_none());
+        assert!(Shape::Box {
+            half: Vector::new(0.5, 0.5)
+        }
+        .body_fitted_ghosts(dx, Vector::zeros(), 0.0, 4.0 * dx)
+        .is_none());
+    }
+
+    /// A disc's conforming rings: the outermost Δx/2 inside the surface, the rings Δx apart down to
+    /// the depth, neighbours on a ring about Δx apart (so each ghost stands for about Δx²), and the
+    /// set moves and turns rigidly with the body.
+    #[test]
+    fn body_fitted_circle_ghosts_lie_on_rings_inside_the_surface() {
+        let (radius, dx, depth) = (0.5, 0.1, 0.4);
+        let disc = Shape::Circle { radius };
+        let g = disc
+            .body_fitted_ghosts(dx, Vector::zeros(), 0.0, depth)
+            .unwrap();
+        let mut rings: Vec<(Real, usize)> = Vec::new();
+        for p in &g {
+            let r = p.norm();
+            match rings.iter_mut().find(|(q, _)| (q - r).abs() < 1e-9) {
+                Some(ring) => ring.1 += 1,
+                None => rings.push((r, 1)),
+            }
+        }
+        rings.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let radii: Vec<Real> = rings.iter().map(|r| r.0).collect();
+        let expect = [0.45, 0.35, 0.25, 0.15];
+        assert_eq!(radii.len(), expect.len(), "{radii:?}");
+        for ((r, n), e) in rings.iter().zip(expect) {
+            assert!((r - e).abs() < 1e-12, "{r} vs {e}");
+            let spacing = 2.0 * PI * r / *n as Real;
+            assert!(
+                (spacing / dx - 1.0).abs() < 0.06,
+                "ring {r}: spacing {spacing}"
+            );
+        }
+        // Total ghost area against the annulus they stand for (R − depth ... R): within 3 %.
+        let annulus = PI * (radius * radius - (radius - depth).powi(2));
+        let area = g.len() as Real * dx * dx;
+        assert!((area / annulus - 1.0).abs() < 0.03, "{area} vs {annulus}");
+        let (shift, turn) = (Vector::new(0.0317, -0.0123), 0.3);
+        let moved = disc.body_fitted_ghosts(dx, shift, turn, depth).unwrap();
+        let rot = Rotation::new(turn);
+        for (a, b) in g.iter().zip(&moved) {
+            assert!((b - (shift + rot.apply(*a))).norm() < 1e-12);
+        }
     }
 
     fn square(side: Real) -> Shape {

@@ -37,8 +37,8 @@ pub struct BodyDecl {
     /// `shepard` (default, spec §7) or `mirror` (per-pair, one-sided: thin bodies).
     #[serde(default)]
     pub ghost_pressure: GhostPressure,
-    /// `lattice` (default: the fluid's lattice, spec §7) or `body` (NACA profiles only: rows in
-    /// the profile's own coordinates, the same at any placement on the lattice; see
+    /// `lattice` (default: the fluid's lattice, spec §7) or `body` (NACA profiles and circles:
+    /// rows or rings in the body's own coordinates, the same at any placement on the lattice; see
     /// [`Shape::body_fitted_ghosts`]).
     #[serde(default)]
     pub ghost_layout: GhostLayout,
@@ -70,7 +70,7 @@ pub enum GhostLayout {
     /// On the fluid's lattice (spec §7).
     #[default]
     Lattice,
-    /// In the profile's own coordinates (NACA profiles only).
+    /// In the body's own coordinates (NACA profiles and circles).
     Body,
 }
 
@@ -521,10 +521,15 @@ impl BodyDecl {
                 format!("`{}` must be non-empty letters, digits and `_`", self.name),
             ));
         }
-        if self.ghost_layout == GhostLayout::Body && !matches!(self.shape, ShapeDecl::Naca { .. }) {
+        if self.ghost_layout == GhostLayout::Body
+            && !matches!(
+                self.shape,
+                ShapeDecl::Naca { .. } | ShapeDecl::Circle { .. }
+            )
+        {
             return Err(bad(
                 "ghost_layout",
-                "`body` is for `naca` shapes only (use `lattice`)".into(),
+                "`body` is for `naca` and `circle` shapes only (use `lattice`)".into(),
             ));
         }
         fin("position", &self.position)?;

@@ -253,7 +253,7 @@ mod tests {
 
     /// `ghost_layout = "body"`: the fish's ghosts follow its own coordinates and lie inside it, so
     /// the fluid, Δx/2 or more outside the surface, keeps Δx/2 from each of them at any placement
-    /// on the lattice; the layout is refused on other shapes.
+    /// on the lattice; a circle gets rings inside its surface; the layout is refused on boxes.
     #[test]
     fn body_fitted_ghosts_keep_the_fluid_clear() {
         let set = |extra: &[&str]| {
@@ -273,7 +273,14 @@ mod tests {
                 .fold(f64::INFINITY, f64::min);
             assert!(closest >= 0.5 * dx * (1.0 - 1e-6), "y = {y}: {closest}");
         }
-        let e = Scene::load("cylinder_re100", &["body.ghost_layout=\"body\"".into()])
+        // A circle takes the layout too (rings); a box does not yet.
+        let c = Scene::load("cylinder_re100", &["body.ghost_layout=\"body\"".into()]).unwrap();
+        let r = 0.5 - 0.5 * c.dx();
+        assert!(c.solids()[0]
+            .ghosts
+            .iter()
+            .all(|g| ((g - nalgebra::Vector2::new(3.0, 0.0)).norm() - r) < 1e-9));
+        let e = Scene::load("floating_body", &["body.ghost_layout=\"body\"".into()])
             .unwrap_err()
             .to_string();
         assert!(e.contains("ghost_layout"), "{e}");
