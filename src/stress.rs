@@ -2,7 +2,7 @@
 //! ([`Simulation::step`], as a client would). Each case must either run stably with bounded
 //! diagnostics or end in a clean, diagnosed stop: a DISCARD whose session is back at the step's
 //! start with finite outputs. NaN outputs, a hang (the case's wall budget runs out) or a panic fail
-//! the case, and so does an outcome other than the one the envelope table (README) records.
+//! the case, and so does an outcome other than the one the envelope table (`docs/stability.md`) records.
 
 use std::time::{Duration, Instant};
 
@@ -341,7 +341,7 @@ const UNRECORDED: Claim = Claim {
 };
 
 /// The recorded envelope (quick plan, full plan), measured with `sph-cosim stress --quick` and
-/// `sph-cosim stress` on this project's machine (README, "Stability envelope"): the stop time of a
+/// `sph-cosim stress` on this project's machine (`docs/stability.md`): the stop time of a
 /// clean stop, and bounds on the largest density deviation and Mach number a little above the
 /// measured ones (about 20 % and rounded up), so that a change that makes a case noticeably more
 /// compressed or faster fails.
@@ -632,7 +632,7 @@ fn probe_pressure(sim: &Simulation, x: Vector) -> Real {
     }
 }
 
-/// The envelope as a Markdown table (the README's).
+/// The envelope as a Markdown table (`docs/stability.md`).
 pub fn markdown(outcomes: &[StressOutcome], quick: bool) -> String {
     let mut s = format!(
         "| case | what | particles | outcome ({}) | expected | t reached | claimed | steps | max dρ/ρ0 | max Ma | note |\n|---|---|---|---|---|---|---|---|---|---|---|\n",

@@ -183,7 +183,7 @@ pub fn bench_scene(
     })
 }
 
-/// The results as a Markdown table (the README's), with the targets.
+/// The results as a Markdown table (`docs/performance.md`), with the targets.
 pub fn markdown(results: &[SceneBench]) -> String {
     let mut s = String::from(
         "| scene | resolution | fluid + ghost particles | particle-steps/s (1 thread) | particle-steps/s (2 threads) | main-pass pairs/s/core (1 / 2 threads) | all RHS pairs/s/core (1 / 2) | heap per fluid particle | speed-up 2/1 |\n|---|---|---|---|---|---|---|---|---|\n",

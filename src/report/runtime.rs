@@ -74,8 +74,8 @@ pub struct CasePlan {
 }
 
 /// The cases, resolutions and modes of a report. `quick`: coarse resolutions and short runs
-/// (a few minutes in all on 2 cores, what CI runs); otherwise the resolutions the README's table
-/// shows (hours on 2 cores).
+/// (a few minutes in all on 2 cores, what CI runs); otherwise the resolutions of the table in
+/// `docs/validation.md` (hours on 2 cores).
 pub fn plan(quick: bool) -> (Vec<CasePlan>, Vec<Mode>) {
     let c = |case, res: &[u32], end: Option<&str>, errors, self_converged| CasePlan {
         case,

@@ -42,7 +42,7 @@ pub const CASES: &[(&str, &str)] = &[
     ),
     (
         "fish_free",
-        "self-propelled undulating NACA0012 (spec 10, saithe kinematics): periodic cruise, slip ratio and Strouhal number against the published range (README)",
+        "self-propelled undulating NACA0012 (spec 10, saithe kinematics): periodic cruise, slip ratio and Strouhal number against the published range (docs/swimming.md)",
     ),
     (
         "fish_tethered",
