@@ -457,16 +457,12 @@ fn baseline_command(
     };
     let selected: Vec<usize> = match (case, options.resolution) {
         (Some(case), Some(resolution)) => {
-            let integrator = match &options.integrator {
-                Some(name) => parse_integrator(&Some(name.clone()))?
-                    .map_or("rk4", Integrator::name)
-                    .to_string(),
-                None => Scene::load(case, &[])?
-                    .numerics
-                    .integrator
-                    .name()
-                    .to_string(),
-            };
+            let integrator = match parse_integrator(&options.integrator)? {
+                Some(i) => i,
+                None => Scene::load(case, &[])?.numerics.integrator,
+            }
+            .name()
+            .to_string();
             let wanted = Entry {
                 case: case.to_string(),
                 resolution,
@@ -474,12 +470,7 @@ fn baseline_command(
                 overrides: options.set.clone(),
                 metrics: Default::default(),
             };
-            let found = file.entries.iter().position(|e| {
-                e.case == wanted.case
-                    && e.resolution == wanted.resolution
-                    && e.integrator == wanted.integrator
-                    && e.overrides == wanted.overrides
-            });
+            let found = file.entries.iter().position(|e| e.same_run(&wanted));
             match found {
                 Some(k) => vec![k],
                 None if update => {

@@ -468,9 +468,7 @@ pub fn run(case: &StressCase, quick: bool, budget: Duration) -> StressOutcome {
         name: case.name.to_string(),
         what: case.what.to_string(),
         outcome: String::new(),
-        expected: if quick { case.expect.0 } else { case.expect.1 }
-            .name()
-            .to_string(),
+        expected: case.plan(quick).0.name().to_string(),
         pass: false,
         claims: case.plan(quick).1,
         broken: Vec::new(),
@@ -536,11 +534,7 @@ fn drive(
             input(name).ok_or_else(|| ("refused", format!("the scene has no input `{name}`")))?,
         ),
     };
-    let duration = if quick {
-        case.duration.0
-    } else {
-        case.duration.1
-    };
+    let duration = case.duration(quick);
     let g = Vector::new(sim.scene().fluid.gravity[0], sim.scene().fluid.gravity[1]).norm();
     let rho0 = sim.scene().fluid.density;
     let a = sim.scene().resolution.reference_length;

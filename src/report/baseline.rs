@@ -17,7 +17,7 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::path::Path;
 
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 
 use super::validation::{run_case, ValidationError, ValidationOptions, ValidationReport};
 use crate::math::Real;
@@ -31,7 +31,7 @@ pub const BAND_TOLERANCE: Real = 0.03;
 pub const ROUND_OFF_FLOOR: Real = 1e-12;
 
 /// How a metric may move.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum MetricKind {
     /// Smaller is better; a rise beyond the tolerance fails.
@@ -83,7 +83,7 @@ impl fmt::Display for MetricKind {
 }
 
 /// One guarded metric.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Guard {
     /// The value measured when the baseline was written.
@@ -127,7 +127,7 @@ impl Guard {
 }
 
 /// One baseline entry: a validation run and its guarded metrics.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Entry {
     /// Validation case.
@@ -137,7 +137,7 @@ pub struct Entry {
     /// `--integrator`.
     pub integrator: String,
     /// Further `--set key=value` overrides (a shorter run, for example).
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    #[serde(default)]
     pub overrides: Vec<String>,
     /// Guarded metrics by name.
     #[serde(default)]
@@ -155,6 +155,14 @@ impl Entry {
             s.push_str(&format!(" --set {o}"));
         }
         s
+    }
+
+    /// Whether `other` is the same run (case, resolution, integrator and overrides).
+    pub fn same_run(&self, other: &Entry) -> bool {
+        self.case == other.case
+            && self.resolution == other.resolution
+            && self.integrator == other.integrator
+            && self.overrides == other.overrides
     }
 
     /// The `validate` options of the entry.
@@ -284,7 +292,7 @@ impl fmt::Display for Violation {
 }
 
 /// The committed baseline file.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Baselines {
     /// Entries, in the file's order.
@@ -398,15 +406,13 @@ impl Baselines {
             for (name, g) in &e.metrics {
                 let _ = writeln!(
                     out,
-                    "{name} = {{ value = {}, kind = \"{}\", tolerance = {}, floor = {} }}",
-                    toml_float(g.value),
-                    g.kind,
-                    toml_float(g.tolerance),
-                    toml_float(g.floor)
+                    "{name} = {{ value = {:?}, kind = \"{}\", tolerance = {:?}, floor = {:?} }}",
+                    g.value, g.kind, g.tolerance, g.floor
                 );
             }
         }
-        // What is written must read back as it was.
+        // What is written must read back as it was (a non-finite tolerance or floor would not
+        // parse).
         if Self::parse(&out)? != *self {
             return Err(BaselineError::Invalid(
                 "the baseline file does not read back as written".into(),
@@ -428,17 +434,6 @@ impl Baselines {
         self.entries
             .iter()
             .filter(move |e| case.is_none_or(|c| e.case == c))
-    }
-}
-
-/// A float as TOML: the shortest decimal that parses back to the same bits; `nan`, `inf`.
-fn toml_float(x: Real) -> String {
-    if x.is_nan() {
-        "nan".into()
-    } else if x.is_infinite() {
-        if x > 0.0 { "inf" } else { "-inf" }.into()
-    } else {
-        format!("{x:?}")
     }
 }
 
