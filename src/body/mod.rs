@@ -4,22 +4,26 @@
 
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
+pub mod ghost_layout;
 pub mod rigid;
 pub mod shape;
 pub mod undulation;
 
+pub use ghost_layout::Ghosts;
 pub use rigid::{BodyLoads, BodyState, Dof, GhostPressure, Motion, RigidBody, WallCondition};
 pub use shape::{Shape, Walls};
 pub use undulation::{Undulation, UndulationInput, UndulationState};
 
-use crate::math::Vector;
+use crate::math::{Real, Vector};
 
-/// One solid as the solver receives it: its constants and its ghost positions at t = 0 (world frame,
-/// on the fluid lattice, spec §7).
+/// One solid as the solver receives it: its constants and its ghosts at t = 0 (world frame, spec §7;
+/// body-fitted or on the fluid's lattice, [`ghost_layout`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SolidSetup {
     /// Dynamics, wall condition and initial state.
     pub body: RigidBody,
     /// Ghost positions at t = 0.
     pub ghosts: Vec<Vector>,
+    /// The volume V_j each ghost stands for (Δx² on the lattice), one per ghost.
+    pub ghost_volumes: Vec<Real>,
 }

@@ -198,91 +198,6 @@ impl Shape {
         }
         out
     }
-
-    /// Ghost positions of a NACA profile laid out in its own coordinates, conforming to its surface
-    /// (a choice for thin bodies, ARCHITECTURE "Thin bodies"): in each column s = (k + ½)Δx along
-    /// the chord, the rows η = ±(y_t(s) − (m + ½)Δx), m = 0, 1, … while η > 0 and (m + ½)Δx ≤
-    /// `depth`, and one row on the midline (η = 0) where y_t(s) < Δx/2, placed at `position` with
-    /// `angle`. The outermost ghosts lie Δx/2 inside the surface, so with the fluid Δx/2 outside it
-    /// the fluid–ghost interface is the surface itself, at any resolution and any placement on the
-    /// fluid's lattice. [`Shape::ghost_lattice`]'s band of outside points instead thickens each side
-    /// by between 0 and Δx by where the surface falls between lattice rows, which at the rear of a
-    /// foil thinner than Δx is most of its thickness.
-    ///
-    /// A circle of radius R gets rings r_m = R − (m + ½)Δx (while r_m > 0 and (m + ½)Δx ≤
-    /// `depth`) of n_m = max(1, round(2π r_m/Δx)) equally spaced ghosts, alternate rings turned by
-    /// half a spacing, so each ghost stands for about Δx × Δx of the ring; the same holds at any
-    /// placement and turns with the body. `None` for the other shapes (their ghosts stay on the
-    /// fluid's lattice).
-    pub fn body_fitted_ghosts(
-        &self,
-        dx: Real,
-        position: Vector,
-        angle: Real,
-        depth: Real,
-    ) -> Option<Vec<Vector>> {
-        if let Shape::Circle { radius } = self {
-            return Some(circle_rings(*radius, dx, position, angle, depth));
-        }
-        let Shape::Naca {
-            chord,
-            thickness,
-            closed_trailing_edge,
-            ..
-        } = self
-        else {
-            return None;
-        };
-        let rot = Rotation::new(angle);
-        let mut out = Vec::new();
-        let columns = (chord / dx).ceil() as usize;
-        for k in 0..columns {
-            let s = (k as Real + 0.5) * dx;
-            if s >= *chord {
-                break;
-            }
-            let y_t = naca_half_thickness(s / chord, *chord, *thickness, *closed_trailing_edge);
-            if y_t < 0.5 * dx {
-                out.push(position + rot.apply(Vector::new(s, 0.0)));
-                continue;
-            }
-            let mut m = 0usize;
-            loop {
-                let below = (m as Real + 0.5) * dx;
-                let eta = y_t - below;
-                if eta <= 0.0 || below > depth {
-                    break;
-                }
-                out.push(position + rot.apply(Vector::new(s, eta)));
-                out.push(position + rot.apply(Vector::new(s, -eta)));
-                m += 1;
-            }
-        }
-        Some(out)
-    }
-}
-
-/// The conforming rings of a disc (see [`Shape::body_fitted_ghosts`]), placed at `position` with
-/// `angle`.
-fn circle_rings(radius: Real, dx: Real, position: Vector, angle: Real, depth: Real) -> Vec<Vector> {
-    let mut out = Vec::new();
-    let mut m = 0usize;
-    loop {
-        let below = (m as Real + 0.5) * dx;
-        let r = radius - below;
-        if r <= 0.0 || below > depth {
-            break;
-        }
-        let n = ((2.0 * PI * r / dx).round() as usize).max(1);
-        let step = 2.0 * PI / n as Real;
-        let start = angle + if m % 2 == 1 { 0.5 * step } else { 0.0 };
-        out.extend((0..n).map(|k| {
-            let theta = start + k as Real * step;
-            position + r * Vector::new(theta.cos(), theta.sin())
-        }));
-        m += 1;
-    }
-    out
 }
 
 /// Signed distance to a simple polygon: the distance to the nearest edge, negative inside (even–odd
@@ -341,85 +256,6 @@ fn polygon_moments(v: &[Vector]) -> (Real, Vector, Real) {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-
-    /// The conforming layout: the outermost ghost of each column lies Δx/2 inside the surface, the
-    /// rear thinner than Δx has one ghost per column on the midline, and the set moves rigidly with
-    /// the body (no dependence on the fluid's lattice).
-    #[test]
-    fn body_fitted_naca_ghosts_conform_to_the_surface() {
-        let (chord, t, dx) = (1.0, 0.12, 0.05);
-        let foil = Shape::naca(chord, t, false, 200);
-        let ghosts = foil
-            .body_fitted_ghosts(dx, Vector::zeros(), 0.0, 4.0 * dx)
-            .unwrap();
-        let columns = (chord / dx).round() as usize;
-        for k in 0..columns {
-            let s = (k as Real + 0.5) * dx;
-            let y_t = naca_half_thickness(s / chord, chord, t, false);
-            let col: Vec<&Vector> = ghosts.iter().filter(|g| (g.x - s).abs() < 1e-12).collect();
-            let top = col.iter().map(|g| g.y).fold(Real::NEG_INFINITY, Real::max);
-            if y_t < 0.5 * dx {
-                assert_eq!(col.len(), 1, "column {k}");
-                assert_eq!(top, 0.0);
-            } else {
-                assert!((top - (y_t - 0.5 * dx)).abs() < 1e-12, "column {k}: {top}");
-                assert!(col.iter().all(|g| g.y.abs() > 0.0 && g.y.abs() <= y_t));
-            }
-        }
-        let shift = Vector::new(0.3217, -0.0411);
-        let moved = foil.body_fitted_ghosts(dx, shift, 0.0, 4.0 * dx).unwrap();
-        assert_eq!(moved.len(), ghosts.len());
-        for (a, b) in ghosts.iter().zip(&moved) {
-            assert!((b - a - shift).norm() < 1e-12);
-        }
-        assert!(Shape::Box {
-            half: Vector::new(0.5, 0.5)
-        }
-        .body_fitted_ghosts(dx, Vector::zeros(), 0.0, 4.0 * dx)
-        .is_none());
-    }
-
-    /// A disc's conforming rings: the outermost Δx/2 inside the surface, the rings Δx apart down to
-    /// the depth, neighbours on a ring about Δx apart (so each ghost stands for about Δx²), and the
-    /// set moves and turns rigidly with the body.
-    #[test]
-    fn body_fitted_circle_ghosts_lie_on_rings_inside_the_surface() {
-        let (radius, dx, depth) = (0.5, 0.1, 0.4);
-        let disc = Shape::Circle { radius };
-        let g = disc
-            .body_fitted_ghosts(dx, Vector::zeros(), 0.0, depth)
-            .unwrap();
-        let mut rings: Vec<(Real, usize)> = Vec::new();
-        for p in &g {
-            let r = p.norm();
-            match rings.iter_mut().find(|(q, _)| (q - r).abs() < 1e-9) {
-                Some(ring) => ring.1 += 1,
-                None => rings.push((r, 1)),
-            }
-        }
-        rings.sort_by(|a, b| b.0.total_cmp(&a.0));
-        let radii: Vec<Real> = rings.iter().map(|r| r.0).collect();
-        let expect = [0.45, 0.35, 0.25, 0.15];
-        assert_eq!(radii.len(), expect.len(), "{radii:?}");
-        for ((r, n), e) in rings.iter().zip(expect) {
-            assert!((r - e).abs() < 1e-12, "{r} vs {e}");
-            let spacing = 2.0 * PI * r / *n as Real;
-            assert!(
-                (spacing / dx - 1.0).abs() < 0.06,
-                "ring {r}: spacing {spacing}"
-            );
-        }
-        // Total ghost area against the annulus they stand for (R − depth ... R): within 3 %.
-        let annulus = PI * (radius * radius - (radius - depth).powi(2));
-        let area = g.len() as Real * dx * dx;
-        assert!((area / annulus - 1.0).abs() < 0.03, "{area} vs {annulus}");
-        let (shift, turn) = (Vector::new(0.0317, -0.0123), 0.3);
-        let moved = disc.body_fitted_ghosts(dx, shift, turn, depth).unwrap();
-        let rot = Rotation::new(turn);
-        for (a, b) in g.iter().zip(&moved) {
-            assert!((b - (shift + rot.apply(*a))).norm() < 1e-12);
-        }
-    }
 
     fn square(side: Real) -> Shape {
         let h = 0.5 * side;
@@ -583,11 +419,37 @@ pub struct Walls {
     pub max: Vector,
     /// Which walls exist: left, right, bottom, top.
     pub sides: [bool; 4],
+    /// The enclosure is turned by this angle (rad, counter-clockwise) about the box's centre.
+    pub angle: Real,
 }
 
 impl Walls {
-    /// How far `p` is inside the fluid box from the nearest present wall (negative beyond a wall).
+    /// How far `p` (world) is inside the fluid box from the nearest present wall (negative beyond
+    /// a wall).
     pub fn clearance(&self, p: Vector) -> Real {
+        self.frame_clearance(self.to_frame(p))
+    }
+
+    /// A world point in the enclosure's own frame (the box [min, max] before it was turned).
+    pub fn to_frame(&self, p: Vector) -> Vector {
+        if self.angle == 0.0 {
+            return p;
+        }
+        let c = 0.5 * (self.min + self.max);
+        c + Rotation::new(self.angle).apply_inverse(p - c)
+    }
+
+    /// A point of the enclosure's own frame in the world.
+    pub fn to_world(&self, q: Vector) -> Vector {
+        if self.angle == 0.0 {
+            return q;
+        }
+        let c = 0.5 * (self.min + self.max);
+        c + Rotation::new(self.angle).apply(q - c)
+    }
+
+    /// [`Self::clearance`] of a point in the enclosure's own frame.
+    pub(crate) fn frame_clearance(&self, p: Vector) -> Real {
         let d = [
             p.x - self.min.x,
             self.max.x - p.x,
@@ -602,7 +464,7 @@ impl Walls {
     }
 
     /// The box that walls of thickness `depth` occupy together with the fluid box.
-    fn outer(&self, depth: Real) -> (Vector, Vector) {
+    pub(crate) fn outer(&self, depth: Real) -> (Vector, Vector) {
         let s = self.sides;
         let grow = |on: bool| if on { depth } else { 0.0 };
         (
@@ -615,16 +477,26 @@ impl Walls {
     /// (at least 2h).
     pub fn ghost_lattice(&self, dx: Real, origin: Vector, depth: Real) -> Vec<Vector> {
         let (lo, hi) = self.outer(depth);
-        let i0 = ((lo.x - origin.x) / dx - 0.5).floor() as i64;
-        let i1 = ((hi.x - origin.x) / dx + 0.5).ceil() as i64;
-        let j0 = ((lo.y - origin.y) / dx - 0.5).floor() as i64;
-        let j1 = ((hi.y - origin.y) / dx + 0.5).ceil() as i64;
+        // The turned outer box's world bounds.
+        let corners =
+            [lo, Vector::new(hi.x, lo.y), hi, Vector::new(lo.x, hi.y)].map(|q| self.to_world(q));
+        let wlo = corners
+            .iter()
+            .fold(Vector::repeat(Real::INFINITY), |a, p| a.inf(p));
+        let whi = corners
+            .iter()
+            .fold(Vector::repeat(Real::NEG_INFINITY), |a, p| a.sup(p));
+        let i0 = ((wlo.x - origin.x) / dx - 0.5).floor() as i64;
+        let i1 = ((whi.x - origin.x) / dx + 0.5).ceil() as i64;
+        let j0 = ((wlo.y - origin.y) / dx - 0.5).floor() as i64;
+        let j1 = ((whi.y - origin.y) / dx + 0.5).ceil() as i64;
         let mut out = Vec::new();
         for j in j0..=j1 {
             for i in i0..=i1 {
                 let p = origin + Vector::new((i as Real + 0.5) * dx, (j as Real + 0.5) * dx);
-                let inside_outer = p.x > lo.x && p.x < hi.x && p.y > lo.y && p.y < hi.y;
-                if inside_outer && self.clearance(p) < FLUID_CLEARANCE * dx {
+                let q = self.to_frame(p);
+                let inside_outer = q.x > lo.x && q.x < hi.x && q.y > lo.y && q.y < hi.y;
+                if inside_outer && self.frame_clearance(q) < FLUID_CLEARANCE * dx {
                     out.push(p);
                 }
             }

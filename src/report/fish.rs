@@ -135,6 +135,28 @@ pub fn fish_free(
     Ok(u)
 }
 
+/// The slip ratio U/(λ f) that `fish_free` converges to at Re_w = λ f L/ν = 500 (0.168 at 40 and
+/// at 45 per L, docs/swimming.md): the reference of `fish_control`, which swims at the same Re_w.
+pub const CONVERGED_SLIP_RATIO: Real = 0.168;
+
+/// `fish_control`: the metrics of [`fish_free`] (cruise over the last complete period, slip ratio,
+/// Strouhal number, …) and `slip_ratio_rel_diff`, |U/(λ f) − s|/s against the converged slip ratio
+/// s = [`CONVERGED_SLIP_RATIO`] of `fish_free` at the same Re_w.
+pub fn fish_control(
+    scene: &Scene,
+    solver: &mut Solver,
+    progress: &mut (impl FnMut(&Solver, Real) + Send),
+    metrics: &mut Metrics,
+) -> Result<(), StepError> {
+    fish_free(scene, solver, progress, metrics)?;
+    let slip = metrics.get("slip_ratio").copied().unwrap_or(Real::NAN);
+    metrics.insert(
+        "slip_ratio_rel_diff".into(),
+        ((slip - CONVERGED_SLIP_RATIO) / CONVERGED_SLIP_RATIO).abs(),
+    );
+    Ok(())
+}
+
 /// `fish_tethered`: the foil held in the stream U∞ of the scene's `[stream]`; over the last
 /// complete period, `ct_mean` = ⟨F·e⟩/(½ ρ U∞² L) (net thrust: positive when the foil pulls
 /// upstream) and `cp_mean` = ⟨P⟩/(½ ρ U∞³ L).

@@ -122,6 +122,13 @@ pub fn plan(quick: bool) -> (Vec<CasePlan>, Vec<Mode>) {
                 NONE,
                 &["ct_mean"],
             ),
+            c(
+                "fish_control",
+                &[6, 8, 10],
+                Some("2.0"),
+                &["slip_ratio_rel_diff"],
+                &["cruise_speed"],
+            ),
         ];
         (cases, vec![RK4, LEAPFROG])
     } else {
@@ -152,6 +159,13 @@ pub fn plan(quick: bool) -> (Vec<CasePlan>, Vec<Mode>) {
                 Some("1.39"),
                 NONE,
                 &["ct_mean"],
+            ),
+            c(
+                "fish_control",
+                &[10, 14, 20],
+                Some("10.0"),
+                &["slip_ratio_rel_diff"],
+                &["cruise_speed"],
             ),
         ];
         (cases, vec![RK4, LEAPFROG, RK4_PLAIN_DELTA])

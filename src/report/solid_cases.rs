@@ -96,6 +96,7 @@ fn walls_of(scene: &Scene) -> Walls {
             min: Vector::zeros(),
             max: Vector::new(1.0, 1.0),
             sides: [true; 4],
+            angle: 0.0,
         })
 }
 

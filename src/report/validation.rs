@@ -48,6 +48,10 @@ pub const CASES: &[(&str, &str)] = &[
         "fish_tethered",
         "undulating NACA0012 held in a uniform stream: mean thrust and power coefficients",
     ),
+    (
+        "fish_control",
+        "the control fish (L = 1, T = 1, Re_w 500): periodic cruise and its slip ratio against fish_free's converged 0.168 at the same Re_w (docs/swimming.md)",
+    ),
 ];
 
 /// Options of one validation run.
@@ -170,6 +174,7 @@ pub fn run_case(
         }
         "cylinder_re100" => cylinder::cylinder(&scene, &mut solver, &mut progress, &mut metrics)?,
         "fish_tethered" => fish::fish_tethered(&scene, &mut solver, &mut progress, &mut metrics)?,
+        "fish_control" => fish::fish_control(&scene, &mut solver, &mut progress, &mut metrics)?,
         "fish_free" => {
             let u = fish::fish_free(&scene, &mut solver, &mut progress, &mut metrics)?;
             // The same case at 2/3 of the resolution: the change of the cruise speed between the

@@ -6,7 +6,8 @@ use serde::{Deserialize, Serialize};
 use super::{Scene, SceneError};
 use crate::body::BodyState;
 use crate::body::{
-    Dof, GhostPressure, Motion, RigidBody, Shape, SolidSetup, Undulation, WallCondition, Walls,
+    Dof, GhostPressure, Ghosts, Motion, RigidBody, Shape, SolidSetup, Undulation, WallCondition,
+    Walls,
 };
 use crate::math::{Real, Rotation, Vector};
 
@@ -26,7 +27,7 @@ pub struct BodyDecl {
     /// the origin its vertices are given from). Ignored for walls.
     #[serde(default)]
     pub position: [Real; 2],
-    /// Initial angle (rad, counter-clockwise).
+    /// Initial angle (rad, counter-clockwise); walls are turned by it about their box's centre.
     #[serde(default)]
     pub angle: Real,
     /// Density of the solid (kg/m³); needed when a DOF is free: M = ρ_s A, I = ρ_s J.
@@ -37,9 +38,9 @@ pub struct BodyDecl {
     /// `shepard` (default, spec §7) or `mirror` (per-pair, one-sided: thin bodies).
     #[serde(default)]
     pub ghost_pressure: GhostPressure,
-    /// `lattice` (default: the fluid's lattice, spec §7) or `body` (NACA profiles and circles:
-    /// rows or rings in the body's own coordinates, the same at any placement on the lattice; see
-    /// [`Shape::body_fitted_ghosts`]).
+    /// `body` (default: layers parallel to the surface in the body's own coordinates, the same at
+    /// any angle and placement on the lattice; see [`Shape::body_fitted_ghosts`] and
+    /// [`Walls::body_fitted_ghosts`]) or `lattice` (the fluid's lattice, spec §7, for comparison).
     #[serde(default)]
     pub ghost_layout: GhostLayout,
     /// Added-mass estimate [m_x, m_y, I] in the body's axes that relaxes the free DOFs'
@@ -68,9 +69,9 @@ pub struct BodyDecl {
 #[serde(rename_all = "snake_case")]
 pub enum GhostLayout {
     /// On the fluid's lattice (spec §7).
-    #[default]
     Lattice,
-    /// In the body's own coordinates (NACA profiles and circles).
+    /// In the body's own coordinates, conforming to its surface.
+    #[default]
     Body,
 }
 
@@ -379,6 +380,7 @@ impl BodyDecl {
                         has(Side::Bottom),
                         has(Side::Top),
                     ],
+                    angle: self.angle,
                 });
             }
             ShapeDecl::Circle { radius } => Shape::Circle { radius: *radius },
@@ -429,7 +431,12 @@ impl BodyDecl {
         let mut undulation = None;
         let (ghosts, centre, mass, inertia) = match &placed {
             Placed::Walls(w) => (
-                w.ghost_lattice(dx, lattice_origin, depth),
+                match self.ghost_layout {
+                    GhostLayout::Body => w.body_fitted_ghosts(dx, depth),
+                    GhostLayout::Lattice => {
+                        Ghosts::uniform(w.ghost_lattice(dx, lattice_origin, depth), dx * dx)
+                    }
+                },
                 0.5 * (w.min + w.max),
                 Real::INFINITY,
                 Real::INFINITY,
@@ -472,7 +479,8 @@ impl BodyDecl {
                 },
                 undulation,
             },
-            ghosts,
+            ghosts: ghosts.pos,
+            ghost_volumes: ghosts.volume,
         }
     }
 
@@ -485,12 +493,14 @@ impl BodyDecl {
         origin: Vector,
         angle: Real,
         depth: Real,
-    ) -> Vec<Vector> {
+    ) -> Ghosts {
         match self.ghost_layout {
             GhostLayout::Body => shape.body_fitted_ghosts(dx, origin, angle, depth),
-            GhostLayout::Lattice => None,
+            GhostLayout::Lattice => Ghosts::uniform(
+                shape.ghost_lattice(dx, lattice_origin, origin, angle, depth),
+                dx * dx,
+            ),
         }
-        .unwrap_or_else(|| shape.ghost_lattice(dx, lattice_origin, origin, angle, depth))
     }
 
     /// Checks the body's fields; `field` is its dotted path (`body[2]`).
@@ -519,17 +529,6 @@ impl BodyDecl {
             return Err(bad(
                 "name",
                 format!("`{}` must be non-empty letters, digits and `_`", self.name),
-            ));
-        }
-        if self.ghost_layout == GhostLayout::Body
-            && !matches!(
-                self.shape,
-                ShapeDecl::Naca { .. } | ShapeDecl::Circle { .. }
-            )
-        {
-            return Err(bad(
-                "ghost_layout",
-                "`body` is for `naca` and `circle` shapes only (use `lattice`)".into(),
             ));
         }
         fin("position", &self.position)?;

@@ -251,39 +251,55 @@ impl Scene {
 mod tests {
     use crate::scene::{Scene, BUILTIN_SCENES};
 
-    /// `ghost_layout = "body"`: the fish's ghosts follow its own coordinates and lie inside it, so
-    /// the fluid, Δx/2 or more outside the surface, keeps Δx/2 from each of them at any placement
-    /// on the lattice; a circle gets rings inside its surface; the layout is refused on boxes.
+    /// The body-fitted layout (the default): every ghost lies inside its solid, the fluid Δx/2 or
+    /// more outside the surface, so no fluid particle comes closer than Δx/2 to a ghost, for the
+    /// fish, the cylinder (rings), the box and the tank (their own lattices) at any placement and
+    /// angle on the fluid's lattice; the lattice layout stays selectable.
     #[test]
     fn body_fitted_ghosts_keep_the_fluid_clear() {
-        let set = |extra: &[&str]| {
-            let mut o: Vec<String> = vec!["body.ghost_layout=\"body\"".into()];
-            o.extend(extra.iter().map(|s| s.to_string()));
-            Scene::load("fish_free", &o).unwrap()
-        };
-        let dx = set(&[]).dx();
-        for y in [0.0, 0.5 * dx, 0.23 * dx] {
-            let s = set(&[&format!("body.position=[1.11,{y}]")]);
-            let ghosts = &s.solids()[0].ghosts;
+        let closest = |s: &Scene| {
             let p = s.particles();
-            let closest = p
-                .pos
+            let ghosts: Vec<_> = s.solids().into_iter().flat_map(|g| g.ghosts).collect();
+            p.pos
                 .iter()
                 .flat_map(|x| ghosts.iter().map(move |g| (x - g).norm()))
-                .fold(f64::INFINITY, f64::min);
-            assert!(closest >= 0.5 * dx * (1.0 - 1e-6), "y = {y}: {closest}");
+                .fold(f64::INFINITY, f64::min)
+        };
+        let cases: [(&str, [f64; 2], f64); 3] = [
+            ("fish_free", [1.11, 0.0], std::f64::consts::PI),
+            ("cylinder_re100", [3.0, 0.0], 0.0),
+            ("floating_body", [2.0, 1.5], 0.0),
+        ];
+        for (name, at, angle) in cases {
+            let dx = Scene::load(name, &[]).unwrap().dx();
+            for (k, shift) in [0.0, 0.5, 0.23].into_iter().enumerate() {
+                let turn = if name == "floating_body" {
+                    [0.0, 0.35, std::f64::consts::FRAC_PI_4][k]
+                } else {
+                    0.0
+                };
+                let o = vec![
+                    format!(
+                        "body.position=[{},{}]",
+                        at[0] + shift * dx / 3.0,
+                        at[1] + shift * dx
+                    ),
+                    format!("body.angle={}", angle + turn),
+                ];
+                let s = Scene::load(name, &o).unwrap();
+                let d = closest(&s);
+                assert!(d >= 0.5 * dx * (1.0 - 1e-6), "{name} {o:?}: {d}");
+            }
         }
-        // A circle takes the layout too (rings); a box does not yet.
-        let c = Scene::load("cylinder_re100", &["body.ghost_layout=\"body\"".into()]).unwrap();
+        // The circle's rings lie Δx/2 inside its surface and further in.
+        let c = Scene::load("cylinder_re100", &[]).unwrap();
         let r = 0.5 - 0.5 * c.dx();
         assert!(c.solids()[0]
             .ghosts
             .iter()
             .all(|g| ((g - nalgebra::Vector2::new(3.0, 0.0)).norm() - r) < 1e-9));
-        let e = Scene::load("floating_body", &["body.ghost_layout=\"body\"".into()])
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("ghost_layout"), "{e}");
+        let l = Scene::load("cylinder_re100", &["body.ghost_layout=\"lattice\"".into()]).unwrap();
+        assert_ne!(l.solids()[0].ghosts.len(), c.solids()[0].ghosts.len());
     }
 
     #[test]

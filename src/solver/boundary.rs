@@ -48,6 +48,8 @@ pub struct Boundary {
     owner: Vec<u32>,
     /// World positions of the ghosts.
     pub pos: Vec<Vector>,
+    /// The volume V_j each ghost stands for (its layer spacing; Δx² on the lattice).
+    pub volume: Vec<Real>,
     /// Ghost velocities u_j (solid motion plus surface velocity).
     pub vel: Vec<Vector>,
     /// Ghost accelerations a_j.
@@ -87,6 +89,7 @@ impl Boundary {
             offset: Vec::new(),
             owner: Vec::new(),
             pos: Vec::new(),
+            volume: Vec::new(),
             vel: Vec::new(),
             acc: Vec::new(),
             no_slip: Vec::new(),
@@ -105,19 +108,27 @@ impl Boundary {
             let mut body = s.body.clone();
             let deform = body.undulation.map(|u| {
                 // Material coordinates (s, η): body frame from the head. The centre of mass of a
-                // deforming solid is its ghosts' centroid (equal ghost masses, see deformation.rs).
+                // deforming solid is its ghosts' centroid (weighted by their volumes; equal on
+                // the NACA layouts, see deformation.rs).
                 let rot = Rotation::new(body.initial.angle);
                 let material: Vec<Vector> = s
                     .ghosts
                     .iter()
                     .map(|g| rot.apply_inverse(g - body.initial.pos) - u.head)
                     .collect();
-                let n = s.ghosts.len().max(1) as Real;
-                body.initial.pos = s.ghosts.iter().sum::<Vector>() / n;
+                let total: Real = s.ghost_volumes.iter().sum();
+                let moment: Vector = s
+                    .ghosts
+                    .iter()
+                    .zip(&s.ghost_volumes)
+                    .map(|(g, v)| g * *v)
+                    .sum();
+                body.initial.pos = moment / total.max(Real::MIN_POSITIVE);
                 Deformation::new(u, material, body.dofs[2].is_free())
             });
-            for g in &s.ghosts {
+            for (g, v) in s.ghosts.iter().zip(&s.ghost_volumes) {
                 b.offset.push(g - body.initial.pos);
+                b.volume.push(*v);
                 b.owner.push(k as u32);
                 b.no_slip.push(body.wall == WallCondition::NoSlip);
                 b.mirror.push(body.ghost_pressure == GhostPressure::Mirror);

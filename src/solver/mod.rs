@@ -877,7 +877,6 @@ impl Solver {
                 metric,
                 list,
                 body_force,
-                fluid.dx * fluid.dx,
                 if pipe.free_surface {
                     fluid.background_pressure
                 } else {
@@ -889,6 +888,7 @@ impl Solver {
                     rho: &p.rho,
                     pressure: pf,
                     acc: &b.acc,
+                    ghost_volume: &b.volume,
                     no_slip: &b.no_slip,
                     mirror: &b.mirror,
                     body_force,
@@ -1009,6 +1009,7 @@ impl Solver {
                     rho: &p.rho,
                     pressure: &work.pressure,
                     acc: &b.acc,
+                    ghost_volume: &b.volume,
                     no_slip: &b.no_slip,
                     mirror: &b.mirror,
                     body_force,

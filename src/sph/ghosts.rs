@@ -28,6 +28,8 @@ pub struct GhostInputs<'a> {
     pub pressure: &'a [Real],
     /// Ghost accelerations a_j, one per ghost.
     pub acc: &'a [Vector],
+    /// The volume V_j each ghost stands for (its layout's spacing), one per ghost.
+    pub ghost_volume: &'a [Real],
     /// Whether each ghost's solid is no-slip.
     pub no_slip: &'a [bool],
     /// Whether each ghost mirrors its fluid neighbours' pressures (one per ghost, or empty: none).
@@ -74,7 +76,7 @@ pub struct GhostValues<'a> {
     pub pressure: &'a mut [Real],
     /// ρ_j = ρ0 + (p_j − p_b)/c0².
     pub rho: &'a mut [Real],
-    /// V_j = Δx², the lattice volume of a ghost.
+    /// V_j = V⁰_j, the volume the ghost stands for.
     pub volume: &'a mut [Real],
     /// m_j = ρ_j V_j (the shifting pass weights by mass).
     pub mass: &'a mut [Real],
@@ -87,12 +89,13 @@ pub struct GhostValues<'a> {
 /// The `ghost_pressure` pass (spec §7), for every ghost j over its fluid neighbours i:
 ///
 ///   p_j = Σ_i [p_i + ρ_i (a_j − f)·r_ij] W_ij / Σ_i W_ij,   r_ij = r_i − r_j,
-///   ρ_j = ρ0 + (p_j − p_b)/c0²,   V_j = Δx²,   m_j = ρ_j V_j,
+///   ρ_j = ρ0 + (p_j − p_b)/c0²,   V_j = V⁰_j,   m_j = ρ_j V_j,
 ///   ũ_j = Σ_i u_i W_ij / Σ_i W_ij,   u_j^visc = 2 u_j − ũ_j  (no-slip solids, Adami et al. 2012).
 ///
-/// A ghost without fluid neighbours is inactive: p_j = p_b, ρ_j = ρ0. `ghost_volume` is Δx²: a ghost
-/// keeps its lattice volume whatever its density, as the fluid particles of a hydrostatic start do
-/// (m_i = ρ_i Δx²). With V_j = m_j/ρ_j at a fixed mass ρ0 Δx² instead, the ghosts under a column of
+/// A ghost without fluid neighbours is inactive: p_j = p_b, ρ_j = ρ0. V⁰_j is the volume of the
+/// piece of its layout it stands for (Δx² on the lattice, `body::ghost_layout`): a ghost keeps it
+/// whatever its density, as the fluid particles of a hydrostatic start do (m_i = ρ_i Δx²).
+/// With V_j = m_j/ρ_j at a fixed mass ρ0 Δx² instead, the ghosts under a column of
 /// water would be about ρ g H/(ρ0 c0²) smaller than the fluid above them, and the support's
 /// imbalance 2 p_i Σ_j ∇W V_j pushed the bottom row down at 15 % of g (measured at H/Δx = 20).
 /// p_j is kept at or above `pressure_floor` (−∞ for none): with a free surface the solver passes p_b,
@@ -106,7 +109,6 @@ pub fn ghost_pressure<M: Metric>(
     metric: &M,
     list: &NeighbourList,
     body_force: Vector,
-    ghost_volume: Real,
     pressure_floor: Real,
     input: GhostInputs<'_>,
     out: GhostValues<'_>,
@@ -155,8 +157,9 @@ pub fn ghost_pressure<M: Metric>(
                 let rho = eos::density(fluid, p);
                 *p_out = p;
                 *rho_out = rho;
-                *v_out = ghost_volume;
-                *m_out = rho * ghost_volume;
+                let volume = input.ghost_volume[g];
+                *v_out = volume;
+                *m_out = rho * volume;
                 let u_j = input.vel[j];
                 *visc_out = if no_slip && *on {
                     u_j * 2.0 - u_sum / den
@@ -395,7 +398,6 @@ mod tests {
             &OpenMetric,
             &list,
             body_force,
-            dx * dx,
             Real::NEG_INFINITY,
             GhostInputs {
                 pos,
@@ -403,6 +405,7 @@ mod tests {
                 rho: &rho,
                 pressure,
                 acc: &vec![ghost_acc; ng],
+                ghost_volume: &vec![dx * dx; ng],
                 no_slip: &vec![no_slip; ng],
                 mirror: &[],
                 body_force,
