@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use sph_cosim::report::validation::{run_case, ValidationOptions, ValidationReport, CASES};
+use sph_cosim::scene::packing::PackingReport;
 use sph_cosim::scene::{Scene, BUILTIN_SCENES};
 use sph_cosim::solver::{Integrator, Solver};
 
@@ -339,13 +340,17 @@ impl Progress {
     }
 }
 
-fn explain(scene: &Scene, particles: usize) {
+fn explain(scene: &Scene, particles: usize, packing: &PackingReport) {
     let cfg = scene.solver_config();
     println!("scene {}: {}", scene.name, scene.description);
     println!(
         "  {} fluid particles, dx = {:.4e}, h = {:.4e}, c0 = {}, nu = {}, CFL = {}",
         particles, cfg.fluid.dx, cfg.fluid.h, cfg.fluid.c0, cfg.fluid.nu, cfg.cfl
     );
+    for s in &scene.body {
+        println!("  body `{}`: ghosts {:?}", s.name, s.ghost_layout);
+    }
+    println!("  {}", packing_line(packing));
     println!("passes (in order):");
     for (k, p) in scene.pipeline().passes().iter().enumerate() {
         let when = match p.schedule {
@@ -355,6 +360,17 @@ fn explain(scene: &Scene, particles: usize) {
         };
         println!("  {:>2}. {:<24} [{when}] {}", k + 1, p.name, p.detail);
     }
+}
+
+/// One line on the initial packing near the solids.
+fn packing_line(p: &PackingReport) -> String {
+    if p.relaxed == 0 {
+        return "initial packing: none (no solid, or the lattice already conforms)".into();
+    }
+    format!(
+        "initial packing: {} fluid particles near the solids relaxed in {} iterations, residual h|grad sum V W| {:.2e} -> {:.2e}, largest move {:.2} dx",
+        p.relaxed, p.iterations, p.residual_before, p.residual_after, p.max_displacement
+    )
 }
 
 fn run(
@@ -369,10 +385,13 @@ fn run(
     }
     let scene = Scene::load(scene_name, &overrides)
         .with_context(|| format!("loading scene `{scene_name}`"))?;
-    let particles = scene.particles();
+    let (particles, packing) = scene.particles_and_packing();
     if explain_only {
-        explain(&scene, particles.len());
+        explain(&scene, particles.len(), &packing);
         return Ok(());
+    }
+    if packing.relaxed > 0 {
+        eprintln!("{}", packing_line(&packing));
     }
     let end = scene.time.end;
     let started = Instant::now();

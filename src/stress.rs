@@ -77,7 +77,40 @@ pub enum Drive {
     Hold(&'static str, Real),
     /// Switch one input between its lower and upper bound at every step.
     Alternate(&'static str),
+    /// Set the fish's amplitude, frequency, wavelength and bias once, at the first step, each to
+    /// its upper bound where its bit (8, 4, 2, 1 in that order) is set and to its lower bound
+    /// otherwise: a corner of the declared input envelope.
+    Corner(u8),
 }
+
+/// The undulation inputs a [`Drive::Corner`] sets, in its bit order (8, 4, 2, 1).
+pub const CORNER_INPUTS: [&str; 4] = [
+    "fish.amplitude",
+    "fish.frequency",
+    "fish.wavelength",
+    "fish.bias",
+];
+
+/// The corner cases' names, by [`Drive::Corner`] bits: `a`, `f`, `l`, `b` at their lower (0) or
+/// upper (1) bound.
+const CORNERS: [&str; 16] = [
+    "fish_corner_a0_f0_l0_b0",
+    "fish_corner_a0_f0_l0_b1",
+    "fish_corner_a0_f0_l1_b0",
+    "fish_corner_a0_f0_l1_b1",
+    "fish_corner_a0_f1_l0_b0",
+    "fish_corner_a0_f1_l0_b1",
+    "fish_corner_a0_f1_l1_b0",
+    "fish_corner_a0_f1_l1_b1",
+    "fish_corner_a1_f0_l0_b0",
+    "fish_corner_a1_f0_l0_b1",
+    "fish_corner_a1_f0_l1_b0",
+    "fish_corner_a1_f0_l1_b1",
+    "fish_corner_a1_f1_l0_b0",
+    "fish_corner_a1_f1_l0_b1",
+    "fish_corner_a1_f1_l1_b0",
+    "fish_corner_a1_f1_l1_b1",
+];
 
 /// A stiff or extreme case.
 #[derive(Debug, Clone)]
@@ -271,6 +304,26 @@ pub fn cases() -> Vec<StressCase> {
         Drive::Hold("fish.bias", Real::INFINITY),
         &[],
     ));
+    // Every corner of the declared input envelope (amplitude, frequency, wavelength, bias each at
+    // a bound), held from the first step: with amplitude and frequency at their upper bounds, 20
+    // periods of the upper frequency (1.5) at the default resolution; the other corners do not
+    // undulate (zero amplitude or frequency: a body bent by the ramped bias at most), 5 T. The
+    // quick plan: 1.5 T at 10 per L.
+    for (bits, name) in CORNERS.iter().enumerate() {
+        let undulating = bits & 0b1100 == 0b1100;
+        v.push(StressCase {
+            drive: Drive::Corner(bits as u8),
+            steps_per_call: 2.0,
+            ..base(
+                name,
+                "fish_control held at a corner of its input bounds (all DOFs free)",
+                "fish_control",
+                Vec::new(),
+                s(&["resolution.particles=10"]),
+                (1.5, if undulating { 13.34 } else { 5.0 }),
+            )
+        });
+    }
     v.push(StressCase {
         steps_per_call: 0.1,
         duration: (0.02, 0.1),
@@ -533,6 +586,19 @@ fn drive(
         Drive::Hold(name, _) | Drive::Alternate(name) => Some(
             input(name).ok_or_else(|| ("refused", format!("the scene has no input `{name}`")))?,
         ),
+        Drive::Corner(_) => None,
+    };
+    let corner: Vec<(u32, Real)> = match case.drive {
+        Drive::Corner(bits) => CORNER_INPUTS
+            .iter()
+            .enumerate()
+            .map(|(k, name)| {
+                let (vr, lo, hi) = input(name)
+                    .ok_or_else(|| ("refused", format!("the scene has no input `{name}`")))?;
+                Ok((vr, if bits & (8 >> k) != 0 { hi } else { lo }))
+            })
+            .collect::<Result<_, Failure>>()?,
+        _ => Vec::new(),
     };
     let duration = case.duration(quick);
     let g = Vector::new(sim.scene().fluid.gravity[0], sim.scene().fluid.gravity[1]).norm();
@@ -551,6 +617,7 @@ fn drive(
             (Drive::Alternate(_), Some((vr, lo, hi))) => {
                 vec![(vr, if out.calls.is_multiple_of(2) { hi } else { lo })]
             }
+            (Drive::Corner(_), _) if out.calls == 0 => corner.clone(),
             _ => Vec::new(),
         };
         let t = sim.time();

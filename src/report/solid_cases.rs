@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 
 use crate::body::Walls;
-use crate::math::{Real, Vector};
+use crate::math::{Real, Vector, PI};
 use crate::scene::bodies::Placed;
 use crate::scene::{Region, Scene, ShapeDecl};
 use crate::solver::{Solver, StepError};
@@ -116,8 +116,9 @@ fn fluid_top(scene: &Scene) -> Real {
 }
 
 /// `hydrostatic`: the bottom pressure from wall probes on the middle half of the bottom, averaged
-/// over the last tenth of the run, against ρ0 g H; the largest particle speed over that time in
-/// units of √(gH).
+/// over the last tenth of the run, against ρ0 g (H − y) at each probe (H the free-surface level;
+/// the tank may be turned by its walls' angle, and the probes with it); the largest particle speed
+/// over that time in units of √(g H₀), H₀ the depth at the lowest corner of the bottom.
 pub fn hydrostatic(
     scene: &Scene,
     solver: &mut Solver,
@@ -126,14 +127,25 @@ pub fn hydrostatic(
 ) -> Result<(), StepError> {
     let end = scene.time.end;
     let g = gravity(scene);
-    let depth = fluid_top(scene);
+    let level = fluid_top(scene);
     let w = walls_of(scene);
     let width = w.max.x - w.min.x;
     let probes: Vec<Vector> = (0..11)
-        .map(|k| Vector::new(w.min.x + width * (0.25 + 0.05 * k as Real), w.min.y))
+        .map(|k| {
+            w.to_world(Vector::new(
+                w.min.x + width * (0.25 + 0.05 * k as Real),
+                w.min.y,
+            ))
+        })
         .collect();
+    let lowest = w
+        .to_world(w.min)
+        .y
+        .min(w.to_world(Vector::new(w.max.x, w.min.y)).y);
+    let depth = level - lowest;
     let samples = 200;
-    let (mut p_sum, mut p_count, mut speed, mut k) = (0.0, 0usize, 0.0f64, 0usize);
+    let (mut p_sum, mut exact_sum, mut p_count, mut speed, mut k) =
+        (0.0, 0.0, 0usize, 0.0f64, 0usize);
     let mut bottom_force = 0.0;
     run_sampled(solver, end, samples, progress, |s| {
         k += 1;
@@ -141,6 +153,7 @@ pub fn hydrostatic(
             for x in &probes {
                 if let Some(p) = pressure_probe(scene, s, *x) {
                     p_sum += p;
+                    exact_sum += scene.fluid.density * g * (level - x.y);
                     p_count += 1;
                 }
             }
@@ -148,8 +161,9 @@ pub fn hydrostatic(
             bottom_force += s.body_loads(0).map_or(0.0, |l| -l.force.y);
         }
     })?;
-    let exact = scene.fluid.density * g * (depth - w.min.y);
-    let mean = p_sum / p_count.max(1) as Real;
+    let n = p_count.max(1) as Real;
+    let exact = exact_sum / n;
+    let mean = p_sum / n;
     let weight = solver.particles().mass.iter().sum::<Real>() * g;
     metrics.insert("bottom_pressure_exact".into(), exact);
     metrics.insert("bottom_pressure_sph".into(), mean);
@@ -157,10 +171,7 @@ pub fn hydrostatic(
         "bottom_pressure_rel_error".into(),
         (mean - exact).abs() / exact,
     );
-    metrics.insert(
-        "max_speed_over_sqrt_gh".into(),
-        speed / (g * (depth - w.min.y)).sqrt(),
-    );
+    metrics.insert("max_speed_over_sqrt_gh".into(), speed / (g * depth).sqrt());
     // The tank carries the water's weight: the load on it against Σ m g.
     let load = bottom_force / (samples / 10).max(1) as Real;
     metrics.insert("tank_load_over_weight".into(), load / weight);
@@ -300,9 +311,10 @@ pub fn cavity(
     Ok(())
 }
 
-/// `floating_body`: the draft (free-surface level far from the body minus the body's bottom),
-/// averaged over the last fifth of the run, against Archimedes' ρ_s/ρ_f · height; and the largest
-/// body speed.
+/// `floating_body`: the draft (free-surface level far from the body minus the body's lowest
+/// point), averaged over the last fifth of the run, against Archimedes' ρ_s/ρ_f · height; the mean
+/// tilt from upright over that time, |θ − π round(θ/π)| (rad: a box released at an angle with its
+/// rotation free must come back); and the largest body speed.
 pub fn floating_body(
     scene: &Scene,
     solver: &mut Solver,
@@ -328,15 +340,21 @@ pub fn floating_body(
     let reach = 4.0 * dx;
     let samples = 100;
     let (mut k, mut count, mut draft_sum, mut max_speed) = (0usize, 0usize, 0.0, 0.0f64);
+    let mut tilt_sum = 0.0;
     run_sampled(solver, end, samples, progress, |s| {
         k += 1;
         let Some(b) = s.boundary() else { return };
         let st = b.solids[k_body].state;
         max_speed = max_speed.max(st.vel.norm());
         if k > samples - samples / 5 {
+            // The box turned by θ reaches ½(w |cos θ| + h |sin θ|) sideways and
+            // ½(w |sin θ| + h |cos θ|) down from its centre.
+            let (sin, cos) = st.angle.sin_cos();
+            let half_x = 0.5 * (width * cos.abs() + height * sin.abs());
+            let half_y = 0.5 * (width * sin.abs() + height * cos.abs());
             // Free-surface level: the highest fluid particle (+ Δx/2) in the bands between the
             // tank walls and the body, 2h clear of both.
-            let (left, right) = (st.pos.x - 0.5 * width, st.pos.x + 0.5 * width);
+            let (left, right) = (st.pos.x - half_x, st.pos.x + half_x);
             let level = s
                 .particles()
                 .pos
@@ -348,14 +366,18 @@ pub fn floating_body(
                 .map(|p| p.y)
                 .fold(Real::NEG_INFINITY, Real::max)
                 + 0.5 * dx;
-            draft_sum += level - (st.pos.y - 0.5 * height);
+            draft_sum += level - (st.pos.y - half_y);
+            // Upright: the long side level, θ a multiple of π.
+            tilt_sum += (st.angle - PI * (st.angle / PI).round()).abs();
             count += 1;
         }
     })?;
-    let draft = draft_sum / count.max(1) as Real;
+    let n = count.max(1) as Real;
+    let draft = draft_sum / n;
     metrics.insert("draft_exact".into(), exact);
     metrics.insert("draft_sph".into(), draft);
     metrics.insert("draft_rel_error".into(), (draft - exact).abs() / exact);
+    metrics.insert("mean_tilt".into(), tilt_sum / n);
     metrics.insert("max_body_speed".into(), max_speed);
     metrics.insert(
         "max_density_deviation".into(),

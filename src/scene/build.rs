@@ -1,5 +1,6 @@
 //! Turns a scene into particles and a solver configuration with the pipeline it needs.
 
+use super::packing::{pack, FrozenSolids, PackingReport, BAND};
 use super::{InitialFlow, Region, Scene};
 use crate::math::{Real, Vector, PI};
 use crate::solver::{Pipeline, RelaxationZone, SolidPasses, SolverConfig};
@@ -9,6 +10,18 @@ use crate::sph::particles::ParticleSet;
 use crate::sph::rates::RateTerms;
 use crate::sph::shifting::ShiftingParams;
 use crate::sph::FluidParams;
+
+/// Whether `x` lies inside `region`.
+fn region_contains(region: &Region, x: Vector) -> bool {
+    match region {
+        Region::Rectangle { min, max } => {
+            x.x > min[0] && x.x < max[0] && x.y > min[1] && x.y < max[1]
+        }
+        Region::Circle { center, radius } => {
+            (x - Vector::new(center[0], center[1])).norm() < *radius
+        }
+    }
+}
 
 impl Scene {
     /// The fluid constants at this scene's resolution.
@@ -192,14 +205,87 @@ impl Scene {
     }
 
     /// Fluid particles on the lattice of spacing Δx inside the regions (a point inside several regions
-    /// is placed once). Density from the initial pressure by the inverse equation of state; m = ρ Δx².
+    /// is placed once), those near a solid relaxed to conform to it ([`Self::particles_and_packing`]).
+    /// Density from the initial pressure by the inverse equation of state; m = ρ Δx².
     pub fn particles(&self) -> ParticleSet {
+        self.particles_and_packing().0
+    }
+
+    /// [`Self::particles`] and what the initial packing near the solids did (`scene::packing`).
+    pub fn particles_and_packing(&self) -> (ParticleSet, PackingReport) {
         let dx = self.dx();
         let fluid = self.fluid_params();
+        let placed: Vec<_> = self.body.iter().map(|b| b.placed()).collect();
+        let mut points = self.lattice_points(&placed);
+        let mut report = PackingReport::default();
+        if !placed.is_empty() {
+            let setups = self.solids();
+            let ghosts: Vec<Vector> = setups
+                .iter()
+                .flat_map(|s| s.ghosts.iter().copied())
+                .collect();
+            let volumes: Vec<Real> = setups
+                .iter()
+                .flat_map(|s| s.ghost_volumes.iter().copied())
+                .collect();
+            let distance = |x: Vector| {
+                placed
+                    .iter()
+                    .map(|s| s.signed_distance(x))
+                    .fold(Real::INFINITY, Real::min)
+            };
+            // The band is measured from the rigid solids only (`scene::packing`).
+            let rigid: Vec<_> = placed
+                .iter()
+                .zip(&self.body)
+                .filter(|(_, b)| b.undulation.is_none())
+                .map(|(p, _)| p)
+                .collect();
+            let rigid_distance = |x: Vector| {
+                rigid
+                    .iter()
+                    .map(|s| s.signed_distance(x))
+                    .fold(Real::INFINITY, Real::min)
+            };
+            let free = self.near_free_boundary(&points, &distance);
+            let movable: Vec<bool> = points
+                .iter()
+                .zip(&free)
+                .map(|(x, f)| !f && rigid_distance(*x) < BAND * dx)
+                .collect();
+            let d = &self.domain;
+            report = pack(
+                &mut points,
+                &movable,
+                &FrozenSolids {
+                    ghosts: &ghosts,
+                    volumes: &volumes,
+                    distance: &distance,
+                },
+                dx,
+                SearchBox {
+                    min: Vector::new(d.min[0], d.min[1]),
+                    max: Vector::new(d.max[0], d.max[1]),
+                    periodic: d.periodic,
+                },
+            );
+        }
         let mut out = ParticleSet::default();
+        for x in points {
+            let (u, p) = self.initial_state(x);
+            // Gauge pressure p: the equation of state's p_b is on top of it.
+            let rho = eos::density(&fluid, p + fluid.background_pressure);
+            out.push(x, u, rho, rho * dx * dx);
+        }
+        (out, report)
+    }
+
+    /// The lattice points inside the regions and clear of the solids.
+    fn lattice_points(&self, placed: &[super::bodies::Placed]) -> Vec<Vector> {
+        let dx = self.dx();
+        let mut out = Vec::new();
         let mut seen = std::collections::BTreeSet::new();
         let origin = self.lattice_origin();
-        let placed: Vec<_> = self.body.iter().map(|b| b.placed()).collect();
         for region in &self.region {
             let (lo, hi, anchor) = match region {
                 Region::Rectangle { min, max } => (
@@ -221,28 +307,90 @@ impl Scene {
             for j in j0..=j1 {
                 for i in i0..=i1 {
                     let x = anchor + Vector::new((i as Real + 0.5) * dx, (j as Real + 0.5) * dx);
-                    let inside = match region {
-                        Region::Rectangle { min, max } => {
-                            x.x > min[0] && x.x < max[0] && x.y > min[1] && x.y < max[1]
-                        }
-                        Region::Circle { center, radius } => {
-                            (x - Vector::new(center[0], center[1])).norm() < *radius
-                        }
-                    };
                     let key = (
                         (x.x / dx * 4.0).round() as i64,
                         (x.y / dx * 4.0).round() as i64,
                     );
-                    if inside && self.clear_of_solids(x, &placed) && seen.insert(key) {
-                        let (u, p) = self.initial_state(x);
-                        // Gauge pressure p: the equation of state's p_b is on top of it.
-                        let rho = eos::density(&fluid, p + fluid.background_pressure);
-                        out.push(x, u, rho, rho * dx * dx);
+                    if region_contains(region, x)
+                        && self.clear_of_solids(x, placed)
+                        && seen.insert(key)
+                    {
+                        out.push(x);
                     }
                 }
             }
         }
         out
+    }
+
+    /// Per point near a solid (within the packing band): whether it lies within the support 2h
+    /// of a free boundary of the fluid regions, a point of a region's outline that is neither in a
+    /// solid, nor 2Δx from a solid along the region's outward normal (a wall the region ends at),
+    /// nor on a periodic edge of the domain, nor inside another region. Points farther from the
+    /// solids are not packed and get `true`.
+    fn near_free_boundary(
+        &self,
+        points: &[Vector],
+        distance: &dyn Fn(Vector) -> Real,
+    ) -> Vec<bool> {
+        let dx = self.dx();
+        let d = &self.domain;
+        let on_periodic_edge = |p: Vector| {
+            (0..2).any(|k| {
+                d.periodic[k]
+                    && ((p[k] - d.min[k]).abs() < 1e-9 * dx || (p[k] - d.max[k]).abs() < 1e-9 * dx)
+            })
+        };
+        let mut samples = Vec::new();
+        for (k, region) in self.region.iter().enumerate() {
+            // Outline points with the region's outward normal.
+            let outline: Vec<(Vector, Vector)> = match region {
+                Region::Rectangle { min, max } => {
+                    let (lo, hi) = (Vector::new(min[0], min[1]), Vector::new(max[0], max[1]));
+                    let corners = [lo, Vector::new(hi.x, lo.y), hi, Vector::new(lo.x, hi.y)];
+                    (0..4)
+                        .flat_map(|e| {
+                            let (a, b) = (corners[e], corners[(e + 1) % 4]);
+                            let t = (b - a).normalize();
+                            let out = Vector::new(t.y, -t.x);
+                            let n = ((b - a).norm() / (0.5 * dx)).ceil().max(1.0) as usize;
+                            (0..n).map(move |i| (a + (b - a) * (i as Real / n as Real), out))
+                        })
+                        .collect()
+                }
+                Region::Circle { center, radius } => {
+                    let n = ((2.0 * PI * radius / (0.5 * dx)).ceil() as usize).max(8);
+                    (0..n)
+                        .map(|i| {
+                            let t = 2.0 * PI * i as Real / n as Real;
+                            let out = Vector::new(t.cos(), t.sin());
+                            (Vector::new(center[0], center[1]) + *radius * out, out)
+                        })
+                        .collect()
+                }
+            };
+            // Closed: inside a solid, or a solid 2Δx beyond it (a wall the region ends at).
+            samples.extend(
+                outline
+                    .into_iter()
+                    .filter(|&(p, out)| {
+                        distance(p) >= 0.0
+                            && distance(p + 2.0 * dx * out) >= 0.0
+                            && !on_periodic_edge(p)
+                            && !self
+                                .region
+                                .iter()
+                                .enumerate()
+                                .any(|(m, r)| m != k && region_contains(r, p))
+                    })
+                    .map(|(p, _)| p),
+            );
+        }
+        let reach = 4.0 * dx;
+        points
+            .iter()
+            .map(|&x| distance(x) >= BAND * dx || samples.iter().any(|s| (s - x).norm() < reach))
+            .collect()
     }
 }
 
@@ -300,6 +448,57 @@ mod tests {
             .all(|g| ((g - nalgebra::Vector2::new(3.0, 0.0)).norm() - r) < 1e-9));
         let l = Scene::load("cylinder_re100", &["body.ghost_layout=\"lattice\"".into()]).unwrap();
         assert_ne!(l.solids()[0].ghosts.len(), c.solids()[0].ghosts.len());
+    }
+
+    /// The initial packing (`scene::packing`): next to a cylinder at three placements on the
+    /// lattice and a box turned by 20° it cuts the residual h |∇Γ| at least fivefold, moves no
+    /// particle by more than Δx, keeps the fluid Δx/2 clear of the surfaces, and leaves a lattice
+    /// that already conforms (the upright box on the lattice, lattice-aligned walls) untouched.
+    #[test]
+    fn the_fluid_near_a_solid_is_packed_to_conform() {
+        let dx = Scene::load("cylinder_re100", &[]).unwrap().dx();
+        for (k, shift) in [(0.0, 0.0), (1.0 / 3.0, 0.2), (0.5, 0.5)]
+            .into_iter()
+            .enumerate()
+        {
+            let o = vec![format!(
+                "body.position=[{},{}]",
+                3.0 + shift.0 * dx,
+                shift.1 * dx
+            )];
+            let s = Scene::load("cylinder_re100", &o).unwrap();
+            let (p, r) = s.particles_and_packing();
+            assert!(r.relaxed > 0, "placement {k}: {r:?}");
+            assert!(
+                r.residual_after <= 0.2 * r.residual_before,
+                "placement {k}: {r:?}"
+            );
+            assert!(r.max_displacement <= 1.0 + 1e-9, "placement {k}: {r:?}");
+            let centre = nalgebra::Vector2::new(3.0 + shift.0 * dx, shift.1 * dx);
+            let closest = p
+                .pos
+                .iter()
+                .map(|x| (x - centre).norm() - 0.5)
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                closest >= 0.5 * dx * (1.0 - 1e-6),
+                "placement {k}: {closest}"
+            );
+        }
+        let tilted = Scene::load("floating_body", &["body.angle=0.349".into()]).unwrap();
+        let (_, r) = tilted.particles_and_packing();
+        assert!(
+            r.relaxed > 0 && r.residual_after <= 0.25 * r.residual_before,
+            "{r:?}"
+        );
+        assert!(r.max_displacement <= 1.0 + 1e-9, "{r:?}");
+        for name in ["floating_body", "dam_break", "hydrostatic", "cavity"] {
+            let s = Scene::load(name, &[]).unwrap();
+            let (p, r) = s.particles_and_packing();
+            assert_eq!(r.relaxed, 0, "{name}: {r:?}");
+            let placed: Vec<_> = s.body.iter().map(|b| b.placed()).collect();
+            assert_eq!(p.pos, s.lattice_points(&placed), "{name}");
+        }
     }
 
     #[test]

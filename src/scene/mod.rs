@@ -7,6 +7,7 @@
 
 pub mod bodies;
 pub mod build;
+pub mod packing;
 pub mod validate;
 
 pub use bodies::{BodyDecl, DofDecl, ShapeDecl};
