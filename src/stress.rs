@@ -307,8 +307,8 @@ pub fn cases() -> Vec<StressCase> {
     // Every corner of the declared input envelope (amplitude, frequency, wavelength, bias each at
     // a bound), held from the first step: with amplitude and frequency at their upper bounds, 20
     // periods of the upper frequency (1.5) at the default resolution; the other corners do not
-    // undulate (zero amplitude or frequency: a body bent by the ramped bias at most), 5 T. The
-    // quick plan: 1.5 T at 10 per L.
+    // undulate (zero amplitude or frequency: a rigid body, bent at most by the bias, which is
+    // ramped in over a quarter period), 1 T. The quick plan: 1.5 T at 10 per L.
     for (bits, name) in CORNERS.iter().enumerate() {
         let undulating = bits & 0b1100 == 0b1100;
         v.push(StressCase {
@@ -320,7 +320,7 @@ pub fn cases() -> Vec<StressCase> {
                 "fish_control",
                 Vec::new(),
                 s(&["resolution.particles=10"]),
-                (1.5, if undulating { 13.34 } else { 5.0 }),
+                (1.5, if undulating { 13.34 } else { 1.0 }),
             )
         });
     }
@@ -418,6 +418,15 @@ fn recorded(name: &str) -> Option<(Claim, Claim)> {
         "fish_step_tenth" => (stable(1e-5, 1e-5), stable(1e-3, 1e-3)),
         "fish_step_hundredfold" => (stable(0.0017, 0.028), stable(0.003, 0.038)),
         "dam_break_impact" => (stop(0.858, 0.083, 0.3), stop(0.124, 0.08, 0.2)),
+        // Amplitude and frequency at their upper bounds, wavelength at its lower bound: the
+        // fastest and most bent corners (docs/stability.md).
+        "fish_corner_a1_f1_l0_b0" => (stable(0.036, 0.2), stable(0.059, 0.32)),
+        "fish_corner_a1_f1_l0_b1" => (stable(0.024, 0.14), stable(0.06, 0.33)),
+        "fish_corner_a1_f1_l1_b0" | "fish_corner_a1_f1_l1_b1" => {
+            (stable(0.014, 0.033), stable(0.014, 0.033))
+        }
+        // The corners without undulation (zero amplitude or frequency): the start from rest.
+        n if n.starts_with("fish_corner_") => (stable(0.011, 0.027), stable(0.011, 0.027)),
         "body_drop" => (stop(0.573, 0.046, 0.12), stop(0.443, 0.059, 0.038)),
         _ => return None,
     })

@@ -21,8 +21,9 @@ pub struct SwimArgs {
     /// Undulation periods to simulate (of the initial frequency).
     #[arg(long, default_value_t = 10.0)]
     pub periods: f64,
-    /// Target surge speed in body lengths per initial period.
-    #[arg(long, default_value_t = 0.05)]
+    /// Target surge speed in body lengths per initial period (fish_control cruises at about 0.14
+    /// L/T at f = 1 at its default resolution; the default is a little above half of that).
+    #[arg(long, default_value_t = 0.08)]
     pub target: f64,
     /// Proportional gain, frequency change per unit speed error (in the scene's units, scaled by
     /// the initial frequency over L/T).

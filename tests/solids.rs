@@ -11,8 +11,9 @@ fn solver(scene: &Scene) -> Solver {
 }
 
 /// Every fluid particle next to a wall or a body has a complete support once the ghosts are
-/// counted: Σ_j W_ij V_j (fluid and ghosts, itself included) = 1 within 1 %, away from the free
-/// surface; and no fluid particle is inside a solid or closer than Δx/2 to it.
+/// counted: Σ_j W_ij V_j (fluid and ghosts with their layout volumes, itself included) = 1 within
+/// 1 % by the walls and 3 % by the disc, away from the free surface; and no fluid particle is
+/// inside a solid or closer than Δx/2 to it.
 #[test]
 fn ghosts_complete_the_support_next_to_walls_and_bodies() {
     let body = r#"
@@ -51,7 +52,7 @@ position = [1.0, 0.5]
         for (k, g) in b.pos.iter().enumerate() {
             let d = (x - g).norm();
             if d < kernel.support() {
-                sum += kernel.value(d) * dx * dx;
+                sum += kernel.value(d) * b.volume[k];
                 if b.range(0).contains(&k) {
                     near_wall = true;
                 } else {
@@ -59,9 +60,9 @@ position = [1.0, 0.5]
                 }
             }
         }
-        // Walls on the lattice close the support exactly (to the lattice sum's own error); a
-        // curved surface leaves lattice holes between the ghosts inside and the fluid Δx/2 outside
-        // (the band closer than Δx/2 outside the surface is filled with ghosts, see ghost_lattice).
+        // Walls on the lattice close the support exactly (to the lattice sum's own error); next to
+        // the disc's rings the packed fluid (scene::packing) meets ghosts of slightly other
+        // spacings and volumes.
         let tolerance = if near_disc { 0.03 } else { 0.01 };
         if near_wall || near_disc {
             checked += 1;

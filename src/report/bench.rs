@@ -41,6 +41,8 @@ pub struct ThreadRun {
     pub main_pass_pairs_per_second_per_core: Real,
     /// Pairs of both right-hand-side loops per second of right-hand-side time, per thread.
     pub rhs_pairs_per_second_per_core: Real,
+    /// Wall seconds per unit of simulated time.
+    pub wall_per_simulated_time: Real,
 }
 
 /// The result of one scene.
@@ -62,6 +64,11 @@ pub struct SceneBench {
     pub runs: Vec<ThreadRun>,
     /// Steps per second on two threads over one.
     pub speedup: Real,
+    /// The undulation period 1/f of the scene's swimming body, if it has one.
+    pub undulation_period: Option<Real>,
+    /// Wall seconds per undulation period on one and on two threads (the cost of `swim` and of a
+    /// controller's episode per period), if the scene swims.
+    pub wall_seconds_per_period: Option<[Real; 2]>,
 }
 
 /// Errors of a benchmark.
@@ -98,6 +105,7 @@ fn segment(
     seconds: Real,
 ) -> Result<ThreadRun, BenchError> {
     let s0: SolverStats = *s.stats();
+    let t0 = s.time();
     let start = Instant::now();
     let mut steps = 0u64;
     while start.elapsed().as_secs_f64() < seconds || steps < 3 {
@@ -118,6 +126,7 @@ fn segment(
         rhs_pairs_per_second_per_core: (s1.rhs_pairs - s0.rhs_pairs) as Real
             / (s1.rhs_seconds - s0.rhs_seconds).max(1e-12)
             / t,
+        wall_per_simulated_time: wall / (s.time() - t0).max(Real::MIN_POSITIVE),
     })
 }
 
@@ -171,7 +180,20 @@ pub fn bench_scene(
         (Some(a), Some(b)) => rate(b) / rate(a),
         _ => Real::NAN,
     };
+    let undulation_period = scene
+        .body
+        .iter()
+        .find_map(|b| b.undulation.as_ref())
+        .map(|u| 1.0 / u.frequency);
+    let wall_seconds_per_period = match (undulation_period, runs.first(), runs.get(1)) {
+        (Some(p), Some(a), Some(b)) => {
+            Some([a.wall_per_simulated_time * p, b.wall_per_simulated_time * p])
+        }
+        _ => None,
+    };
     Ok(SceneBench {
+        undulation_period,
+        wall_seconds_per_period,
         scene: scene.name.clone(),
         resolution: scene.resolution.particles,
         integrator: scene.numerics.integrator.name().to_string(),
@@ -186,7 +208,7 @@ pub fn bench_scene(
 /// The results as a Markdown table (`docs/performance.md`), with the targets.
 pub fn markdown(results: &[SceneBench]) -> String {
     let mut s = String::from(
-        "| scene | resolution | fluid + ghost particles | particle-steps/s (1 thread) | particle-steps/s (2 threads) | main-pass pairs/s/core (1 / 2 threads) | all RHS pairs/s/core (1 / 2) | heap per fluid particle | speed-up 2/1 |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| scene | resolution | fluid + ghost particles | particle-steps/s (1 thread) | particle-steps/s (2 threads) | main-pass pairs/s/core (1 / 2 threads) | all RHS pairs/s/core (1 / 2) | heap per fluid particle | speed-up 2/1 | wall s per undulation period (1 / 2 threads) |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in results {
         let one = r.runs.first();
@@ -195,7 +217,7 @@ pub fn markdown(results: &[SceneBench]) -> String {
             x.map_or("–".to_string(), |x| format!("{:.2e}", g(x)))
         };
         s.push_str(&format!(
-            "| {} | {} | {} + {} | {} | {} | {} / {} | {} / {} | {:.0} B | {:.2} |\n",
+            "| {} | {} | {} + {} | {} | {} | {} / {} | {} / {} | {:.0} B | {:.2} | {} |\n",
             r.scene,
             r.resolution,
             r.particles,
@@ -207,7 +229,9 @@ pub fn markdown(results: &[SceneBench]) -> String {
             f(one, |x| x.rhs_pairs_per_second_per_core),
             f(two, |x| x.rhs_pairs_per_second_per_core),
             r.bytes_per_particle,
-            r.speedup
+            r.speedup,
+            r.wall_seconds_per_period
+                .map_or("–".to_string(), |[a, b]| format!("{a:.1} / {b:.1}"))
         ));
     }
     s

@@ -124,7 +124,7 @@ pub fn plan(quick: bool) -> (Vec<CasePlan>, Vec<Mode>) {
             ),
             c(
                 "fish_control",
-                &[6, 8, 10],
+                &[8, 10, 12],
                 Some("2.0"),
                 &["slip_ratio_rel_diff"],
                 &["cruise_speed"],

@@ -341,6 +341,7 @@ pub fn floating_body(
     let samples = 100;
     let (mut k, mut count, mut draft_sum, mut max_speed) = (0usize, 0usize, 0.0, 0.0f64);
     let mut tilt_sum = 0.0;
+    let mut tops: Vec<Real> = Vec::new();
     run_sampled(solver, end, samples, progress, |s| {
         k += 1;
         let Some(b) = s.boundary() else { return };
@@ -352,20 +353,27 @@ pub fn floating_body(
             let (sin, cos) = st.angle.sin_cos();
             let half_x = 0.5 * (width * cos.abs() + height * sin.abs());
             let half_y = 0.5 * (width * sin.abs() + height * cos.abs());
-            // Free-surface level: the highest fluid particle (+ Δx/2) in the bands between the
-            // tank walls and the body, 2h clear of both.
+            // Free-surface level: the mean over the Δx-wide columns of the bands between the
+            // tank walls and the body (2h clear of both) of each column's highest fluid particle
+            // (+ Δx/2): the still level on a flat surface, and its mean under the waves the
+            // body's release leaves (the highest particle of the band would follow the crests).
             let (left, right) = (st.pos.x - half_x, st.pos.x + half_x);
-            let level = s
-                .particles()
-                .pos
+            let columns = ((w.max.x - w.min.x) / dx).ceil() as usize + 1;
+            tops.clear();
+            tops.resize(columns, Real::NEG_INFINITY);
+            for p in &s.particles().pos {
+                if (p.x > w.min.x + reach && p.x < left - reach)
+                    || (p.x > right + reach && p.x < w.max.x - reach)
+                {
+                    let c = (((p.x - w.min.x) / dx).floor().max(0.0) as usize).min(columns - 1);
+                    tops[c] = tops[c].max(p.y);
+                }
+            }
+            let (sum, n) = tops
                 .iter()
-                .filter(|p| {
-                    (p.x > w.min.x + reach && p.x < left - reach)
-                        || (p.x > right + reach && p.x < w.max.x - reach)
-                })
-                .map(|p| p.y)
-                .fold(Real::NEG_INFINITY, Real::max)
-                + 0.5 * dx;
+                .filter(|t| t.is_finite())
+                .fold((0.0, 0usize), |(s, n), t| (s + t, n + 1));
+            let level = sum / n.max(1) as Real + 0.5 * dx;
             draft_sum += level - (st.pos.y - half_y);
             // Upright: the long side level, θ a multiple of π.
             tilt_sum += (st.angle - PI * (st.angle / PI).round()).abs();

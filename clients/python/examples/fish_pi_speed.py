@@ -3,7 +3,7 @@ changing its undulation frequency at every communication step (the Gymnasium env
 `sph_cosim/FishSwim-v0` carries the co-simulation calls).
 
     sph-cosim serve &                      # LISTENING 127.0.0.1:50051
-    python clients/python/examples/fish_pi_speed.py --address 127.0.0.1:50051 --target 0.05 --periods 20
+    python clients/python/examples/fish_pi_speed.py --address 127.0.0.1:50051 --target 0.08 --periods 20
 
 The measured speed is the surge speed low-pass filtered over one undulation period (it oscillates at
 twice the tail-beat frequency); the frequency stays within the server's bounds, with anti-windup.
@@ -25,7 +25,7 @@ import sph_cosim  # noqa: F401  registers sph_cosim/FishSwim-v0
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--address", default="127.0.0.1:50051")
-    p.add_argument("--target", type=float, default=0.05, help="target surge speed (L per T)")
+    p.add_argument("--target", type=float, default=0.08, help="target surge speed (L per T; fish_control cruises at about 0.14 at f = 1)")
     p.add_argument("--periods", type=float, default=20.0, help="simulated undulation periods")
     p.add_argument("--resolution", type=int, default=None, help="particles per body length (scene default)")
     p.add_argument("--kp", type=float, default=8.0, help="proportional gain (Hz per unit speed error)")

@@ -58,6 +58,23 @@ def test_bad_actions_are_refused_and_the_session_steps_on(env):
     assert info["time"] > 0
 
 
+def test_out_of_bounds_actions_can_be_clipped(server):
+    e = FishSwimEnv(server.address, overrides=COARSE, max_episode_steps=3, out_of_bounds="clip")
+    try:
+        e.reset(seed=0)
+        a = e.initial_action.copy()
+        a[0] = e.action_space.high[0] * 2 + 1
+        a[1] = -5.0
+        # The server refuses an input outside its bounds: the step goes through only if clipped.
+        obs, reward, terminated, truncated, info = e.step(a)
+        assert math.isfinite(reward) and not terminated and info["time"] > 0
+        assert e.target_speed == 0.08
+    finally:
+        e.close()
+    with pytest.raises(ValueError, match="out_of_bounds"):
+        FishSwimEnv(server.address, overrides=COARSE, out_of_bounds="wrap")
+
+
 def test_reset_restores_the_initial_state(env):
     env.reset(seed=0)
     a = env.unwrapped.initial_action

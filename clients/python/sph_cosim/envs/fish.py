@@ -10,9 +10,20 @@ Observation (float32): the velocity in the body frame (surge u along the heading
 left), the yaw angle relative to the start, the yaw rate, sin and cos of the undulation phase, and
 the fluid force in the body frame (along, across) and its torque.
 
-Reward: ``"speed"`` (default) is ``-|u - target_speed| / target_speed``, speed tracking;
-``"efficiency"`` is the Froude efficiency over the last complete period (``<body>.froude_efficiency``)
-minus the same tracking penalty times ``speed_weight``.
+Reward: ``"speed"`` (default) is ``-|u - target_speed| / target_speed``, speed tracking: 0 at the
+target, -1 at rest, per step (so an episode of ``max_episode_steps`` steps scores between about
+``-max_episode_steps`` and 0); ``"efficiency"`` is the Froude efficiency over the last complete
+period (``<body>.froude_efficiency``, between 0 and 1) minus the same tracking penalty times
+``speed_weight``.
+
+``target_speed`` is in the scene's units of length per time: for ``fish_control`` (L = 1, T = 1)
+body lengths per undulation period. The default, 0.08 L/T, is a little above half of what the
+fish cruises at with its initial inputs (about 0.14 L/T at f = 1, 20 per L), within reach of a
+controller that can raise the frequency to its bound.
+
+Actions outside the declared bounds are rejected with a ``ValueError`` (``out_of_bounds="reject"``,
+the default) or clipped to them (``out_of_bounds="clip"``, for policies whose outputs are not
+squashed); NaN or infinite actions are always rejected.
 
 ``reset`` restores a state saved on the server right after ``init`` (no scene rebuild); the first
 ``reset`` creates the session.
@@ -47,14 +58,18 @@ class FishSwimEnv(gym.Env):
         overrides: Optional[Sequence[str]] = None,
         control_dt: Optional[float] = None,
         max_episode_steps: int = 200,
-        target_speed: float = 0.3,
+        target_speed: float = 0.08,
         reward: str = "speed",
         speed_weight: float = 1.0,
+        out_of_bounds: str = "reject",
         token: Optional[str] = None,
         timeout: Optional[float] = 600.0,
     ) -> None:
         if reward not in ("speed", "efficiency"):
             raise ValueError(f"reward must be 'speed' or 'efficiency', not {reward!r}")
+        if out_of_bounds not in ("reject", "clip"):
+            raise ValueError(f"out_of_bounds must be 'reject' or 'clip', not {out_of_bounds!r}")
+        self.out_of_bounds = out_of_bounds
         if not (target_speed > 0 and math.isfinite(target_speed)):
             raise ValueError(f"target_speed must be finite and > 0, not {target_speed!r}")
         self.address = address
@@ -143,7 +158,7 @@ class FishSwimEnv(gym.Env):
         low, high = self.action_space.low.astype(np.float64), self.action_space.high.astype(np.float64)
         # float32 bounds: accept values within float32 rounding of the server's bounds, then clip.
         tol = 1e-6 * np.maximum(1.0, np.abs(high))
-        if np.any(a < low - tol) or np.any(a > high + tol):
+        if self.out_of_bounds == "reject" and (np.any(a < low - tol) or np.any(a > high + tol)):
             raise ValueError(f"action {a.tolist()} is outside the bounds {low.tolist()} .. {high.tolist()}")
         lo = [self._session.variable(f"{self.body}.{k}").min for k in INPUTS]
         hi = [self._session.variable(f"{self.body}.{k}").max for k in INPUTS]
