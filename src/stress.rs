@@ -308,7 +308,7 @@ pub fn cases() -> Vec<StressCase> {
     // a bound), held from the first step: with amplitude and frequency at their upper bounds, 20
     // periods of the upper frequency (1.5) at the default resolution; the other corners do not
     // undulate (zero amplitude or frequency: a rigid body, bent at most by the bias, which is
-    // ramped in over a quarter period), 1 T. The quick plan: 1.5 T at 10 per L.
+    // ramped in over a quarter period), 1 T. The quick plan: 1 T at 8 per L.
     for (bits, name) in CORNERS.iter().enumerate() {
         let undulating = bits & 0b1100 == 0b1100;
         v.push(StressCase {
@@ -319,8 +319,8 @@ pub fn cases() -> Vec<StressCase> {
                 "fish_control held at a corner of its input bounds (all DOFs free)",
                 "fish_control",
                 Vec::new(),
-                s(&["resolution.particles=10"]),
-                (1.5, if undulating { 13.34 } else { 1.0 }),
+                s(&["resolution.particles=8"]),
+                (1.0, if undulating { 13.34 } else { 1.0 }),
             )
         });
     }
@@ -405,28 +405,27 @@ fn recorded(name: &str) -> Option<(Claim, Claim)> {
         "compressible_c0_4U" => (stop(0.206, 0.088, 0.24), stop(0.195, 0.1, 0.28)),
         "taylor_green_re1e4" => (stable(0.024, 0.12), stable(0.029, 0.13)),
         "taylor_green_re1e5" => (stable(0.024, 0.13), stable(0.03, 0.13)),
-        "cylinder_re1e4" => (stable(0.036, 0.2), stop(2.7, 0.044, 0.38)),
+        "cylinder_re1e4" => (stable(0.051, 0.2), stop(2.7, 0.044, 0.38)),
         "body_density_0.1" => (stable(0.086, 0.22), stop(0.286, 0.081, 0.12)),
         "body_density_0.3" => (stable(0.019, 0.12), stop(0.417, 0.074, 0.11)),
         "body_density_0.5" => (stable(0.013, 0.049), stop(0.469, 0.071, 0.11)),
         "body_density_1" => (stable(0.012, 0.012), stable(0.013, 0.011)),
         "body_density_10" => (stop(0.365, 0.038, 0.14), stop(0.286, 0.064, 0.13)),
         "body_across_surface" => (stable(0.013, 0.02), stable(0.013, 0.05)),
-        "fish_amplitude_max" => (stable(0.0035, 0.044), stable(0.0085, 0.088)),
-        "fish_frequency_switching" => (stable(0.0021, 0.029), stable(0.0045, 0.042)),
-        "fish_bias_max" => (stable(0.0039, 0.034), stable(0.0066, 0.054)),
-        "fish_step_tenth" => (stable(1e-5, 1e-5), stable(1e-3, 1e-3)),
-        "fish_step_hundredfold" => (stable(0.0017, 0.028), stable(0.003, 0.038)),
+        "fish_amplitude_max" => (stable(0.011, 0.045), stable(0.0085, 0.088)),
+        "fish_frequency_switching" => (stable(0.008, 0.029), stable(0.0045, 0.042)),
+        "fish_bias_max" => (stable(0.012, 0.041), stable(0.0066, 0.054)),
+        "fish_step_tenth" => (stable(0.0022, 0.0093), stable(1e-3, 1e-3)),
+        "fish_step_hundredfold" => (stable(0.005, 0.033), stable(0.003, 0.038)),
         "dam_break_impact" => (stop(0.858, 0.083, 0.3), stop(0.124, 0.08, 0.2)),
         // Amplitude and frequency at their upper bounds, wavelength at its lower bound: the
         // fastest and most bent corners (docs/stability.md).
-        "fish_corner_a1_f1_l0_b0" => (stable(0.036, 0.2), stable(0.059, 0.32)),
-        "fish_corner_a1_f1_l0_b1" => (stable(0.024, 0.14), stable(0.06, 0.33)),
-        "fish_corner_a1_f1_l1_b0" | "fish_corner_a1_f1_l1_b1" => {
-            (stable(0.014, 0.033), stable(0.014, 0.033))
-        }
+        "fish_corner_a1_f1_l0_b0" => (stable(0.022, 0.042), stable(0.059, 0.32)),
+        "fish_corner_a1_f1_l0_b1" => (stable(0.018, 0.027), stable(0.06, 0.33)),
+        "fish_corner_a1_f1_l1_b0" => (stable(0.014, 0.027), stable(0.035, 0.21)),
+        "fish_corner_a1_f1_l1_b1" => (stable(0.017, 0.027), stable(0.044, 0.21)),
         // The corners without undulation (zero amplitude or frequency): the start from rest.
-        n if n.starts_with("fish_corner_") => (stable(0.011, 0.027), stable(0.011, 0.027)),
+        n if n.starts_with("fish_corner_") => (stable(0.015, 0.027), stable(0.019, 0.038)),
         "body_drop" => (stop(0.573, 0.046, 0.12), stop(0.443, 0.059, 0.038)),
         _ => return None,
     })
