@@ -101,11 +101,16 @@ def _run_example(server, name, *args):
 
 def test_the_pi_example_reaches_its_target_speed(server, tmp_path):
     """The closed-loop PI example holds 0.05 L/T on fish_control (12 per L, all DOFs free) within
-    10 % by its time budget of 14 periods (measured: 0.0534 L/T at t = 14, 14 s on 2 cores)."""
+    10 % by its time budget of 14 periods. At this coarse resolution the sway entry of the added-mass
+    relaxation is halved again (0.2, the scene's 0.4 is tuned at 20 per L): with 0.4 the density
+    guard tripped beside the body at t = 8.3 (docs/swimming.md)."""
     import re
 
     png = tmp_path / "pi.png"
-    out = _run_example(server, "fish_pi_speed.py", "--resolution", "12", "--periods", "14", "--target", "0.05", "--png", str(png))
+    out = _run_example(
+        server, "fish_pi_speed.py", "--resolution", "12", "--periods", "14", "--target", "0.05",
+        "--set", "body.added_mass=[0.02, 0.2, 0.03]", "--png", str(png),
+    )
     assert out.returncode == 0, out.stderr
     assert "discarded" not in out.stdout, out.stdout
     m = re.search(r"final speed ([-+0-9.e]+) \(target ([0-9.e]+)", out.stdout)
