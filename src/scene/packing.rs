@@ -12,7 +12,9 @@
 //! uniform lattice (−∇∇W(0) = 5α/h²), and κ = 0.4 < 1 keeps the simultaneous update stable.
 //! Steps are capped at Δx/10 and the whole move at Δx; a particle keeps at least Δx/2 from every
 //! solid surface. Relaxed are
-//! the particles within [`BAND`] of a rigid solid and more than the support 2h from a free boundary
+//! the particles within [`BAND`] of a rigid solid whose ghosts are off the fluid lattice (next to a
+//! solid on the lattice, such as walls aligned with it, the fluid conforms as placed and is not
+//! moved) and more than the support 2h from a free boundary
 //! of the fluid regions (a boundary point neither by a solid nor on a periodic edge), whose support
 //! the packing would otherwise pull outwards. Near an undulating body the fluid keeps its lattice:
 //! its rear is thinner than Δx, and the fluid on its two sides, which the solver keeps apart
