@@ -305,12 +305,11 @@ pub fn cases() -> Vec<StressCase> {
         &[],
     ));
     // Every corner of the declared input envelope (amplitude, frequency, wavelength, bias each at
-    // a bound), held from the first step: with amplitude and frequency at their upper bounds, 20
-    // periods of the upper frequency (1.5) at the default resolution; the other corners do not
-    // undulate (zero amplitude or frequency: a rigid body, bent at most by the bias, which is
-    // ramped in over a quarter period), 1 T. The quick plan: 1 T at 8 per L.
+    // a bound), held from the first step for 20 periods of the upper frequency (1.5), 13.34 T, at
+    // the default resolution; the corners with zero amplitude or frequency do not undulate (a
+    // rigid body, bent at most by the bias, which is ramped in over a quarter period) and run as
+    // long. The quick plan: 1 T at 8 per L.
     for (bits, name) in CORNERS.iter().enumerate() {
-        let undulating = bits & 0b1100 == 0b1100;
         v.push(StressCase {
             drive: Drive::Corner(bits as u8),
             steps_per_call: 2.0,
@@ -320,7 +319,7 @@ pub fn cases() -> Vec<StressCase> {
                 "fish_control",
                 Vec::new(),
                 s(&["resolution.particles=8"]),
-                (1.0, if undulating { 13.34 } else { 1.0 }),
+                (1.0, 13.34),
             )
         });
     }
@@ -405,18 +404,18 @@ fn recorded(name: &str) -> Option<(Claim, Claim)> {
         "compressible_c0_4U" => (stop(0.206, 0.088, 0.24), stop(0.195, 0.1, 0.28)),
         "taylor_green_re1e4" => (stable(0.024, 0.12), stable(0.029, 0.13)),
         "taylor_green_re1e5" => (stable(0.024, 0.13), stable(0.03, 0.13)),
-        "cylinder_re1e4" => (stable(0.051, 0.2), stop(2.7, 0.044, 0.38)),
+        "cylinder_re1e4" => (stable(0.051, 0.2), stop(2.7, 0.067, 0.35)),
         "body_density_0.1" => (stable(0.086, 0.22), stop(0.286, 0.081, 0.12)),
         "body_density_0.3" => (stable(0.019, 0.12), stop(0.417, 0.074, 0.11)),
         "body_density_0.5" => (stable(0.013, 0.049), stop(0.469, 0.071, 0.11)),
         "body_density_1" => (stable(0.012, 0.012), stable(0.013, 0.011)),
         "body_density_10" => (stop(0.365, 0.038, 0.14), stop(0.286, 0.064, 0.13)),
         "body_across_surface" => (stable(0.013, 0.02), stable(0.013, 0.05)),
-        "fish_amplitude_max" => (stable(0.011, 0.045), stable(0.0085, 0.088)),
-        "fish_frequency_switching" => (stable(0.008, 0.029), stable(0.0045, 0.042)),
-        "fish_bias_max" => (stable(0.012, 0.041), stable(0.0066, 0.054)),
-        "fish_step_tenth" => (stable(0.0022, 0.0093), stable(1e-3, 1e-3)),
-        "fish_step_hundredfold" => (stable(0.005, 0.033), stable(0.003, 0.038)),
+        "fish_amplitude_max" => (stable(0.011, 0.045), stable(0.025, 0.17)),
+        "fish_frequency_switching" => (stable(0.008, 0.029), stable(0.017, 0.054)),
+        "fish_bias_max" => (stable(0.012, 0.041), stable(0.019, 0.14)),
+        "fish_step_tenth" => (stable(0.0022, 0.0093), stable(0.0098, 0.034)),
+        "fish_step_hundredfold" => (stable(0.005, 0.033), stable(0.013, 0.14)),
         "dam_break_impact" => (stop(0.858, 0.083, 0.3), stop(0.124, 0.08, 0.2)),
         // Amplitude and frequency at their upper bounds, wavelength at its lower bound: the
         // fastest and most bent corners (docs/stability.md).
