@@ -364,11 +364,21 @@ fn explain(scene: &Scene, particles: usize, packing: &PackingReport) {
 
 /// One line on the initial packing near the solids.
 fn packing_line(p: &PackingReport) -> String {
+    let lattice = if p.lattice_angle != 0.0 {
+        format!(
+            "; the fluid's lattice turned by {:.2} deg with the walls",
+            p.lattice_angle.to_degrees()
+        )
+    } else {
+        String::new()
+    };
     if p.relaxed == 0 {
-        return "initial packing: none (no solid, or the lattice already conforms)".into();
+        return format!(
+            "initial packing: none (no solid, or the lattice already conforms){lattice}"
+        );
     }
     format!(
-        "initial packing: {} fluid particles near the solids relaxed in {} iterations, residual h|grad sum V W| {:.2e} -> {:.2e}, largest move {:.2} dx",
+        "initial packing: {} fluid particles near the solids relaxed in {} iterations, residual h|grad sum V W| {:.2e} -> {:.2e}, largest move {:.2} dx{lattice}",
         p.relaxed, p.iterations, p.residual_before, p.residual_after, p.max_displacement
     )
 }

@@ -54,6 +54,39 @@ fn explain_lists_only_the_passes_a_scene_needs() {
         "fluid.gravity=[0.0, -9.81]",
     ]);
     assert!(stdout(&o).contains("body_force"));
+
+    // The scene builder says how the fluid starts next to the solids: packed beside a cylinder
+    // off the lattice, on a lattice turned with turned walls.
+    let o = sph(&["run", "cylinder_re100", "--resolution", "6", "--explain"]);
+    let cyl = stdout(&o);
+    assert!(
+        cyl.contains("initial packing: ")
+            && cyl.contains("fluid particles near the solids relaxed"),
+        "{cyl}"
+    );
+    let o = sph(&[
+        "run",
+        "hydrostatic",
+        "--resolution",
+        "10",
+        "--explain",
+        "--set",
+        "body.angle=0.5235987755982988",
+        "--set",
+        "region.min=[-0.7,-0.7]",
+        "--set",
+        "region.max=[2.7,0.8]",
+        "--set",
+        "domain.min=[-0.8,-0.8]",
+        "--set",
+        "domain.max=[2.8,2.3]",
+    ]);
+    let tank = stdout(&o);
+    assert!(
+        tank.contains("initial packing: none")
+            && tank.contains("the fluid's lattice turned by 30.00 deg with the walls"),
+        "{tank}"
+    );
 }
 
 #[test]

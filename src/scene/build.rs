@@ -319,7 +319,7 @@ impl Scene {
                 .filter(|(x, m)| *m || self.clear_of_solids(*x, &placed))
                 .unzip();
             let d = &self.domain;
-            let report = pack(
+            let mut report = pack(
                 &mut points,
                 &movable,
                 &FrozenSolids {
@@ -337,6 +337,7 @@ impl Scene {
             // The packing ends every step Δx/2 clear of the solids; a point it did not move (a
             // lattice that conforms already) and that is closer goes.
             points.retain(|x| distance(*x) >= clearance * (1.0 - 1e-6));
+            report.lattice_angle = frame.walls.map_or(0.0, |w| w.angle);
             (self.particle_set(points), report)
         }
     }

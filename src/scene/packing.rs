@@ -62,6 +62,9 @@ pub struct PackingReport {
     pub residual_after: Real,
     /// Largest distance a particle moved, in Δx.
     pub max_displacement: Real,
+    /// The angle the fluid's lattice is turned by (rad; nonzero where it follows a turned wall
+    /// enclosure, `scene::build`), 0 for the world lattice.
+    pub lattice_angle: Real,
 }
 
 /// The solids as the packing sees them: ghosts with their volumes, and the signed distance to the
