@@ -223,6 +223,8 @@ fn serve(args: ServeArgs) -> Result<()> {
         .build()
         .context("starting the async runtime")?;
     runtime.block_on(async move {
+        // The signal handlers first: a SIGTERM right after LISTENING must shut down gracefully.
+        let shutdown = server::shutdown_signal();
         let listener = tokio::net::TcpListener::bind(args.addr)
             .await
             .with_context(|| format!("binding {}", args.addr))?;
@@ -241,7 +243,7 @@ fn serve(args: ServeArgs) -> Result<()> {
                 "off"
             }
         );
-        server::serve(listener, options, server::shutdown_signal())
+        server::serve(listener, options, shutdown)
             .await
             .context("serving")?;
         eprintln!("sph-cosim serve: shut down");

@@ -116,25 +116,40 @@ async fn expire_idle_sessions(manager: Arc<SessionManager>) {
     }
 }
 
-/// Completes on SIGINT or SIGTERM (Unix), or Ctrl-C elsewhere.
-pub async fn shutdown_signal() {
+/// A future that completes on SIGINT or SIGTERM (Unix), or Ctrl-C elsewhere. The Unix handlers
+/// are registered when this is called, not when the future is first polled, so a signal that
+/// arrives between `LISTENING` and the server's first poll still shuts it down gracefully rather
+/// than killing it (call it inside the runtime, before announcing the address).
+pub fn shutdown_signal() -> impl Future<Output = ()> + Send {
     #[cfg(unix)]
     {
         use tokio::signal::unix::{signal, SignalKind};
-        match signal(SignalKind::terminate()) {
-            Ok(mut term) => {
-                tokio::select! {
-                    _ = tokio::signal::ctrl_c() => {}
-                    _ = term.recv() => {}
+        let term = signal(SignalKind::terminate());
+        let interrupt = signal(SignalKind::interrupt());
+        async move {
+            match (term, interrupt) {
+                (Ok(mut t), Ok(mut i)) => {
+                    tokio::select! {
+                        _ = t.recv() => {}
+                        _ = i.recv() => {}
+                    }
                 }
-            }
-            Err(_) => {
-                let _ = tokio::signal::ctrl_c().await;
+                (Ok(mut t), Err(_)) => {
+                    t.recv().await;
+                }
+                (Err(_), Ok(mut i)) => {
+                    i.recv().await;
+                }
+                (Err(_), Err(_)) => {
+                    let _ = tokio::signal::ctrl_c().await;
+                }
             }
         }
     }
     #[cfg(not(unix))]
     {
-        let _ = tokio::signal::ctrl_c().await;
+        async {
+            let _ = tokio::signal::ctrl_c().await;
+        }
     }
 }
