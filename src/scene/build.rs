@@ -53,6 +53,13 @@ fn ghosts_on_the_lattice(setup: &crate::body::SolidSetup, frame: &LatticeFrame, 
             .all(|v| (v - dx * dx).abs() < 1e-9 * dx * dx)
 }
 
+/// The signed distance from `x` to the nearest surface of `solids` (negative inside one).
+fn nearest_surface<'a>(solids: impl Iterator<Item = &'a super::bodies::Placed>, x: Vector) -> Real {
+    solids
+        .map(|s| s.signed_distance(x))
+        .fold(Real::INFINITY, Real::min)
+}
+
 /// Whether `x` lies inside `region`.
 fn region_contains(region: &Region, x: Vector) -> bool {
     match region {
@@ -261,85 +268,73 @@ impl Scene {
             let points = self.lattice_points(&placed);
             return (self.particle_set(points), PackingReport::default());
         }
-        {
-            let setups = self.solids();
-            let ghosts: Vec<Vector> = setups
-                .iter()
-                .flat_map(|s| s.ghosts.iter().copied())
-                .collect();
-            let volumes: Vec<Real> = setups
-                .iter()
-                .flat_map(|s| s.ghost_volumes.iter().copied())
-                .collect();
-            let distance = |x: Vector| {
-                placed
-                    .iter()
-                    .map(|s| s.signed_distance(x))
-                    .fold(Real::INFINITY, Real::min)
-            };
-            // The band is measured from the rigid solids whose ghosts are off the fluid's lattice
-            // (`scene::packing`): next to a solid on the lattice the fluid conforms already.
-            let frame = self.lattice_frame();
-            let packed: Vec<bool> = self
-                .body
-                .iter()
-                .zip(&setups)
-                .map(|(b, s)| b.undulation.is_none() && !ghosts_on_the_lattice(s, &frame, dx))
-                .collect();
-            let rigid: Vec<_> = placed
+        let setups = self.solids();
+        let ghosts: Vec<Vector> = setups
+            .iter()
+            .flat_map(|s| s.ghosts.iter().copied())
+            .collect();
+        let volumes: Vec<Real> = setups
+            .iter()
+            .flat_map(|s| s.ghost_volumes.iter().copied())
+            .collect();
+        let distance = |x: Vector| nearest_surface(placed.iter(), x);
+        // The band is measured from the rigid solids whose ghosts are off the fluid's lattice
+        // (`scene::packing`): next to a solid on the lattice the fluid conforms already.
+        let frame = self.lattice_frame();
+        let packed: Vec<bool> = self
+            .body
+            .iter()
+            .zip(&setups)
+            .map(|(b, s)| b.undulation.is_none() && !ghosts_on_the_lattice(s, &frame, dx))
+            .collect();
+        let rigid: Vec<_> = placed
+            .iter()
+            .zip(&packed)
+            .filter(|(_, &p)| p)
+            .map(|(s, _)| s)
+            .collect();
+        let rigid_distance = |x: Vector| nearest_surface(rigid.iter().copied(), x);
+        // Next to a packed solid the lattice keeps every point outside it, not only those Δx/2
+        // clear: a lattice cell belongs to the fluid where its centre does, so the fluid near
+        // the surface has as many particles as its area holds. Dropping the points within Δx/2
+        // would leave the packed band short by Δx/2 times the perimeter on average (3 % under-
+        // dense beside a disc of 6 per radius, measured); the packing moves them out to Δx/2.
+        let clearance = crate::body::shape::FLUID_CLEARANCE * dx;
+        let points = self.lattice_points_where(&frame, &|x| {
+            placed
                 .iter()
                 .zip(&packed)
-                .filter(|(_, &p)| p)
-                .map(|(s, _)| s)
-                .collect();
-            let rigid_distance = |x: Vector| {
-                rigid
-                    .iter()
-                    .map(|s| s.signed_distance(x))
-                    .fold(Real::INFINITY, Real::min)
-            };
-            // Next to a packed solid the lattice keeps every point outside it, not only those Δx/2
-            // clear: a lattice cell belongs to the fluid where its centre does, so the fluid near
-            // the surface has as many particles as its area holds. Dropping the points within Δx/2
-            // would leave the packed band short by Δx/2 times the perimeter on average (3 % under-
-            // dense beside a disc of 6 per radius, measured); the packing moves them out to Δx/2.
-            let clearance = crate::body::shape::FLUID_CLEARANCE * dx;
-            let points = self.lattice_points_where(&|x| {
-                placed
-                    .iter()
-                    .zip(&packed)
-                    .all(|(s, &p)| s.signed_distance(x) >= if p { 0.0 } else { clearance })
-            });
-            let free = self.near_free_boundary(&points, &distance);
-            // A point that is held keeps the Δx/2 clearance as placed.
-            let (mut points, movable): (Vec<Vector>, Vec<bool>) = points
-                .iter()
-                .zip(&free)
-                .map(|(x, f)| (*x, !f && rigid_distance(*x) < BAND * dx))
-                .filter(|(x, m)| *m || self.clear_of_solids(*x, &placed))
-                .unzip();
-            let d = &self.domain;
-            let mut report = pack(
-                &mut points,
-                &movable,
-                &FrozenSolids {
-                    ghosts: &ghosts,
-                    volumes: &volumes,
-                    distance: &distance,
-                },
-                dx,
-                SearchBox {
-                    min: Vector::new(d.min[0], d.min[1]),
-                    max: Vector::new(d.max[0], d.max[1]),
-                    periodic: d.periodic,
-                },
-            );
-            // The packing ends every step Δx/2 clear of the solids; a point it did not move (a
-            // lattice that conforms already) and that is closer goes.
-            points.retain(|x| distance(*x) >= clearance * (1.0 - 1e-6));
-            report.lattice_angle = frame.walls.map_or(0.0, |w| w.angle);
-            (self.particle_set(points), report)
-        }
+                .all(|(s, &p)| s.signed_distance(x) >= if p { 0.0 } else { clearance })
+        });
+        let free = self.near_free_boundary(&points, &distance);
+        // A point that is held keeps the Δx/2 clearance as placed.
+        let (mut points, movable): (Vec<Vector>, Vec<bool>) = points
+            .iter()
+            .zip(&free)
+            .map(|(x, f)| (*x, !f && rigid_distance(*x) < BAND * dx))
+            .filter(|(x, m)| *m || self.clear_of_solids(*x, &placed))
+            .unzip();
+        let d = &self.domain;
+        let mut report = pack(
+            &mut points,
+            &movable,
+            &FrozenSolids {
+                ghosts: &ghosts,
+                volumes: &volumes,
+                distance: &distance,
+            },
+            dx,
+            SearchBox {
+                min: Vector::new(d.min[0], d.min[1]),
+                max: Vector::new(d.max[0], d.max[1]),
+                periodic: d.periodic,
+            },
+        );
+        // The packing ends every step Δx/2 clear of the solids; a point it did not move (a
+        // lattice that conforms already) and that is closer goes.
+        points.retain(|x| distance(*x) >= clearance * (1.0 - 1e-6));
+        report.lattice_angle = frame.walls.map_or(0.0, |w| w.angle);
+        (self.particle_set(points), report)
     }
 
     /// Particles at `points` with the scene's initial flow: density from the initial pressure by
@@ -359,16 +354,19 @@ impl Scene {
 
     /// The lattice points inside the regions and clear of the solids.
     fn lattice_points(&self, placed: &[super::bodies::Placed]) -> Vec<Vector> {
-        self.lattice_points_where(&|x| self.clear_of_solids(x, placed))
+        self.lattice_points_where(&self.lattice_frame(), &|x| self.clear_of_solids(x, placed))
     }
 
-    /// The lattice points inside the regions for which `keep` holds (a point inside several
-    /// regions is placed once).
-    fn lattice_points_where(&self, keep: &dyn Fn(Vector) -> bool) -> Vec<Vector> {
+    /// The points of the lattice in `frame` inside the regions for which `keep` holds (a point
+    /// inside several regions is placed once).
+    fn lattice_points_where(
+        &self,
+        frame: &LatticeFrame,
+        keep: &dyn Fn(Vector) -> bool,
+    ) -> Vec<Vector> {
         let dx = self.dx();
         let mut out = Vec::new();
         let mut seen = std::collections::BTreeSet::new();
-        let frame = self.lattice_frame();
         for region in &self.region {
             // The region's bounds in the lattice frame.
             let (lo, hi, anchor) = match region {
