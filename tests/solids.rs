@@ -2,7 +2,6 @@
 //! prescribed motion, through the scene format and the solver.
 
 use sph_cosim::math::{Real, Vector, PI};
-use sph_cosim::scene::packing::BAND;
 use sph_cosim::scene::{apply_overrides, Scene};
 use sph_cosim::solver::Solver;
 use sph_cosim::sph::kernel::WendlandC2;
@@ -13,9 +12,8 @@ fn solver(scene: &Scene) -> Solver {
 
 /// Every fluid particle next to a wall or a body has a complete support once the ghosts are
 /// counted: Σ_j W_ij V_j (fluid and ghosts with their layout volumes, itself included) = 1 within
-/// 1 % by the walls and 3 % by the disc or within the band the packing relaxes around it (plus one
-/// support), away from the free surface; and no fluid particle is inside a solid or closer than
-/// Δx/2 to it.
+/// 1 % by the walls and 3 % by the disc, away from the free surface; and no fluid particle is
+/// inside a solid or closer than Δx/2 to it.
 #[test]
 fn ghosts_complete_the_support_next_to_walls_and_bodies() {
     let body = r#"
@@ -62,12 +60,10 @@ position = [1.0, 0.5]
                 }
             }
         }
-        // Walls on the lattice close the support of the lattice fluid exactly (to the lattice
-        // sum's own error); next to the disc's rings, and within the band the packing
-        // (scene::packing) relaxes around the disc, the fluid is off its lattice and meets ghosts
-        // of slightly other spacings and volumes.
-        let in_band = (x - Vector::new(1.0, 0.5)).norm() - 0.3 < (BAND + 2.0) * dx;
-        let tolerance = if near_disc || in_band { 0.03 } else { 0.01 };
+        // Walls on the lattice close the support exactly (to the lattice sum's own error); next to
+        // the disc's rings the packed fluid (scene::packing) meets ghosts of slightly other
+        // spacings and volumes.
+        let tolerance = if near_disc { 0.03 } else { 0.01 };
         if near_wall || near_disc {
             checked += 1;
             assert!((sum - 1.0).abs() < tolerance, "Shepard sum {sum} at {x:?}");
