@@ -32,6 +32,7 @@ use crate::sph::ghosts::{
     ghost_density_extension, ghost_loads, ghost_pressure, GhostInputs, GhostValues,
 };
 use crate::sph::renormalisation::renormalise_first;
+use crate::sph::support_pairs::SupportPairs;
 
 use crate::math::{Real, Vector};
 use crate::sph::diagnostics::{self, FluidDiagnostics, GuardLimits, GuardQuantity};
@@ -277,6 +278,8 @@ struct Workspace {
     ghost_delta_grad: Vec<Vector>,
     /// Fluid particles within reach of a midline (`sph::visibility`).
     near_midline: Vec<u32>,
+    /// This stage's pairs within the support, from the renormalisation pass for the main pass.
+    support: SupportPairs,
 }
 
 impl Workspace {
@@ -922,6 +925,7 @@ impl Solver {
                 rho,
                 &work.volume,
                 &mut work.renorm,
+                Some(&mut work.support),
             );
             lap(&mut stats.renormalisation_seconds);
             if boundary.is_some() && pipe.terms.gradient_correction && pipe.terms.delta.is_some() {
@@ -987,6 +991,7 @@ impl Solver {
             ghost_delta_rho: &work.ghost_delta_rho,
             ghost_delta_grad: &work.ghost_delta_grad,
             ghost_pair_floor: ghost_floor,
+            support: pipe.renormalisation.then_some(&work.support),
         };
         let rate_pairs = fluid_rates(
             fluid,

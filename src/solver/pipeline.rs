@@ -18,6 +18,50 @@ pub enum PassSchedule {
     EndOfStep,
 }
 
+/// What the solver executes for a pass. The solver runs the executors of [`Pipeline::passes`] in
+/// that list's order ([`Pipeline::schedule`]), so `--explain` prints what runs. Several passes share
+/// an executor where one loop computes them: the terms of the fused continuity–momentum loop
+/// (`continuity` … `body_force`) are one [`Executor::Rates`], the loads and the free DOFs'
+/// accelerations one [`Executor::BodyLoads`]; `periodic_wrap` is the metric every loop is compiled
+/// with ([`Executor::Metric`], nothing of its own).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Executor {
+    /// Ghosts placed from their solids' stage state, and the fluid's r, u, ρ, m copied in front of
+    /// them into the combined arrays.
+    SolidPlacement,
+    /// The Verlet list, rebuilt when the skin bound fails.
+    NeighbourSearch,
+    /// Minimum-image distances: a property of the loops' metric.
+    Metric,
+    /// Tags on the pairs across an undulating solid's midline.
+    MidlineTags,
+    /// p_i and V_i.
+    EquationOfState,
+    /// Shepard ghost pressure, density and no-slip velocity.
+    GhostPressure,
+    /// L_i, ⟨∇ρ⟩ᴸ_i, λ_i, ν_i (and this stage's pairs within the support).
+    Renormalisation,
+    /// ρ^δ_j, ⟨∇ρ⟩^δ_j of the δ-term across solids.
+    GhostDensityExtension,
+    /// λ thresholds and the scan region (first stage of a step).
+    FreeSurfaceDetection,
+    /// The fused continuity and momentum loop.
+    Rates,
+    /// Loads on the solids and the free DOFs' accelerations.
+    BodyLoads,
+    /// The integrator's stage updates.
+    TimeIntegration,
+    /// Particle shifting at the end of a step.
+    ParticleShifting,
+    /// The stream's relaxation zone.
+    RelaxationZone,
+    /// The confined fluid's volume.
+    VolumeConstraint,
+    /// The guards and the rollback.
+    StabilityGuards,
+}
+
 /// One pass of the pipeline, for `--explain`, the validation JSON and the co-simulation `Init` reply.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PassInfo {
@@ -27,6 +71,19 @@ pub struct PassInfo {
     pub schedule: PassSchedule,
     /// What it computes, with the spec section.
     pub detail: String,
+    /// What the solver executes for it.
+    pub executor: Executor,
+}
+
+/// The executors the solver runs, in order, compiled from [`Pipeline::passes`]: those of a
+/// right-hand-side evaluation (every stage; `FreeSurfaceDetection` acts at the first, `BodyLoads`
+/// without a free DOF at the last) and those after the stages of a step.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Schedule {
+    /// Per right-hand side, in order.
+    pub stage: Vec<Executor>,
+    /// After the stages, in order (the guards last).
+    pub end_of_step: Vec<Executor>,
 }
 
 /// The compiled pipeline: switches read once per stage, never per pair.
@@ -107,11 +164,12 @@ impl Pipeline {
     pub fn passes(&self) -> Vec<PassInfo> {
         use PassSchedule::*;
         let mut v = Vec::new();
-        let mut add = |name, schedule, detail: String| {
+        let mut add = |name, schedule, executor, detail: String| {
             v.push(PassInfo {
                 name,
                 schedule,
                 detail,
+                executor,
             })
         };
         let axes = match self.periodic {
@@ -120,51 +178,68 @@ impl Pipeline {
             [false, true] => "periodic in y",
             [false, false] => "no periodic axis",
         };
+        if let Some(g) = &self.solids {
+            if g.moving {
+                add(
+                    "ghost_kinematics",
+                    EveryStage,
+                    Executor::SolidPlacement,
+                    if g.undulating > 0 {
+                        format!(
+                            "{} ghosts placed from their solid's pose with u_j and a_j (spec 7); {} undulating solid(s): material (s, eta) on the deformed midline, recoil-corrected (spec 10); the fluid's r, u, rho, m copied in front of them",
+                            g.ghosts, g.undulating
+                        )
+                    } else {
+                        format!(
+                            "{} ghosts placed from their solid's pose with u_j and a_j (spec 7); the fluid's r, u, rho, m copied in front of them",
+                            g.ghosts
+                        )
+                    },
+                );
+            } else {
+                add(
+                    "combined_arrays",
+                    EveryStage,
+                    Executor::SolidPlacement,
+                    format!(
+                        "the fluid's r, u, rho, m copied in front of the {} fixed ghosts: one set of arrays for every loop",
+                        g.ghosts
+                    ),
+                );
+            }
+        }
         add(
             "neighbour_search",
             EveryStage,
+            Executor::NeighbourSearch,
             format!("cell-linked list into a Verlet list (radius 2h + skin), rebuilt when a particle moves more than skin/2; {axes}"),
         );
         if self.periodic != [false, false] {
             add(
                 "periodic_wrap",
                 EveryStage,
+                Executor::Metric,
                 format!("minimum-image distances and positions wrapped into the box ({axes})"),
+            );
+        }
+        if let Some(g) = self.solids.as_ref().filter(|g| g.midline_stand_ins) {
+            add(
+                "midline_stand_ins",
+                EveryStage,
+                Executor::MidlineTags,
+                format!(
+                    "fluid pairs whose segment crosses one of the {} undulating solid(s)' midlines r(s) interact as fluid-ghost pairs: the far particle stands in for the nearest ghost, mirrored pressure p_i + rho_i (a_g - f) . r_ij, the ghost's velocity; the loads go to the solid (thin bodies, a choice)",
+                    g.undulating
+                ),
             );
         }
         add(
             "equation_of_state",
             EveryStage,
+            Executor::EquationOfState,
             "p = c0^2 (rho - rho0) + p_b (spec 2)".into(),
         );
         if let Some(g) = &self.solids {
-            if g.moving {
-                add(
-                    "ghost_kinematics",
-                    EveryStage,
-                    if g.undulating > 0 {
-                        format!(
-                            "{} ghosts placed from their solid's pose with u_j and a_j (spec 7); {} undulating solid(s): material (s, eta) on the deformed midline, recoil-corrected (spec 10)",
-                            g.ghosts, g.undulating
-                        )
-                    } else {
-                        format!(
-                            "{} ghosts placed from their solid's pose with u_j and a_j (spec 7)",
-                            g.ghosts
-                        )
-                    },
-                );
-            }
-            if g.midline_stand_ins {
-                add(
-                    "midline_stand_ins",
-                    EveryStage,
-                    format!(
-                        "fluid pairs whose segment crosses one of the {} undulating solid(s)' midlines r(s) interact as fluid-ghost pairs: the far particle stands in for the nearest ghost, mirrored pressure p_i + rho_i (a_g - f) . r_ij, the ghost's velocity; the loads go to the solid (thin bodies, a choice)",
-                        g.undulating
-                    ),
-                );
-            }
             let slip = if g.no_slip {
                 "; no-slip velocity 2 u_solid - Shepard(u)"
             } else {
@@ -173,6 +248,7 @@ impl Pipeline {
             add(
                 "ghost_pressure",
                 EveryStage,
+                Executor::GhostPressure,
                 if g.mirrored > 0 {
                     format!(
                         "Shepard p_j = sum [p_i + rho_i (a_j - f) . r_ij] W / sum W, rho_j = rho0 + (p_j - p_b)/c0^2{slip} (spec 7); {} solid(s) mirror per pair, p_ji = p_i + rho_i (a_j - f) . r_ij (thin bodies, a choice)",
@@ -189,13 +265,15 @@ impl Pipeline {
             add(
                 "renormalisation",
                 EveryStage,
-                "L_i = [sum r_ji (x) grad W V_j]^-1, <grad rho>^L_i, lambda_i (spec 3, 6)".into(),
+                Executor::Renormalisation,
+                "L_i = [sum r_ji (x) grad W V_j]^-1, <grad rho>^L_i, lambda_i (spec 3, 6); records the pairs within the support and -W'/r for the rates loop".into(),
             );
             if self.solids.is_some() && self.terms.gradient_correction && self.terms.delta.is_some()
             {
                 add(
                     "ghost_density_extension",
                     EveryStage,
+                    Executor::GhostDensityExtension,
                     "rho^d_j = sum [rho_i + <grad rho>_i . r_ji] W / sum W for the delta-term across solids (a choice)".into(),
                 );
             }
@@ -204,12 +282,14 @@ impl Pipeline {
             add(
                 "free_surface_detection",
                 FirstStage,
+                Executor::FreeSurfaceDetection,
                 "lambda thresholds 0.2/0.75, Marrone scan region, free-surface region within 2h (spec 6)".into(),
             );
         }
         add(
             "continuity",
             EveryStage,
+            Executor::Rates,
             "rho_i sum u_ij . grad W V_j (spec 3)".into(),
         );
         if let Some(d) = self.terms.delta {
@@ -221,6 +301,7 @@ impl Pipeline {
             add(
                 "delta_diffusion",
                 EveryStage,
+                Executor::Rates,
                 format!("delta = {d} {kind} (spec 3)"),
             );
         }
@@ -232,12 +313,14 @@ impl Pipeline {
         add(
             "momentum_pressure",
             EveryStage,
+            Executor::Rates,
             format!("-(1/rho_i) sum F_ij grad W V_j {tic} (spec 4)"),
         );
         if self.terms.viscosity {
             add(
                 "laminar_viscosity",
                 EveryStage,
+                Executor::Rates,
                 "K mu/rho_i sum pi_ij grad W V_j, K = 8 (spec 4)".into(),
             );
         }
@@ -245,6 +328,7 @@ impl Pipeline {
             add(
                 "body_force",
                 EveryStage,
+                Executor::Rates,
                 format!(
                     "uniform f = ({}, {}) (gravity and declared forces)",
                     f.x, f.y
@@ -260,6 +344,7 @@ impl Pipeline {
             add(
                 "body_forces",
                 schedule,
+                Executor::BodyLoads,
                 format!(
                     "force, torque and power on {} solid(s), minus the ghosts' pair forces on the fluid, {when} (spec 8)",
                     g.solids
@@ -269,6 +354,7 @@ impl Pipeline {
                 add(
                     "rigid_body_dynamics",
                     EveryStage,
+                    Executor::BodyLoads,
                     "M dV/dt = M f + F, I dw/dt = T in the fluid's stages; added-mass watch (spec 9)"
                         .into(),
                 );
@@ -277,6 +363,7 @@ impl Pipeline {
         add(
             "time_integration",
             EveryStage,
+            Executor::TimeIntegration,
             format!("{} (spec 11)", self.integrator.describe()),
         );
         if let Some(s) = &self.shifting {
@@ -293,6 +380,7 @@ impl Pipeline {
             add(
                 "particle_shifting",
                 EndOfStep,
+                Executor::ParticleShifting,
                 format!(
                     "C = {}, R = {}, n = {}, U_max = {}, |dr| <= {} dx, {fs} (spec 5)",
                     s.coefficient, s.r, s.n, u_max, s.limit
@@ -303,6 +391,7 @@ impl Pipeline {
             add(
                 "relaxation_zone",
                 EndOfStep,
+                Executor::RelaxationZone,
                 format!(
                     "u relaxed to ({}, {}) in {} <= x <= {}, tau = {}, start-up ramp {}",
                     z.velocity.x, z.velocity.y, z.x0, z.x1, z.time, z.ramp
@@ -313,12 +402,14 @@ impl Pipeline {
             add(
                 "volume_constraint",
                 EndOfStep,
+                Executor::VolumeConstraint,
                 "rho_i *= sum(m/rho) / A0: the confined fluid keeps its initial volume A0 (a choice)".into(),
             );
         }
         add(
             "stability_guards",
             EndOfStep,
+            Executor::StabilityGuards,
             "finite values, |u| < c0, |rho/rho0 - 1| <= limit, particles inside closed axes; failed steps are undone".into(),
         );
         v
@@ -328,12 +419,89 @@ impl Pipeline {
     pub fn pass_names(&self) -> Vec<&'static str> {
         self.passes().into_iter().map(|p| p.name).collect()
     }
+
+    /// What the solver executes, compiled from [`Self::passes`]: each pass's executor in the list's
+    /// order, once per run of passes that share it; the end-of-step passes after the
+    /// `time_integration` entry, whose stages run the rest.
+    pub fn schedule(&self) -> Schedule {
+        let mut out = Schedule::default();
+        let mut after_stages = false;
+        for p in self.passes() {
+            let list = match p.executor {
+                Executor::Metric => continue,
+                Executor::TimeIntegration => {
+                    after_stages = true;
+                    continue;
+                }
+                _ if after_stages => &mut out.end_of_step,
+                _ => &mut out.stage,
+            };
+            if list.last() != Some(&p.executor) {
+                list.push(p.executor);
+            }
+        }
+        out
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::math::Vector;
+
+    /// The executed list follows the printed one: every executor once, the rates terms fused, the
+    /// guards last.
+    #[test]
+    fn the_schedule_is_the_printed_list() {
+        use crate::sph::rates::RateTerms;
+        let pipe = Pipeline {
+            periodic: [true, false],
+            renormalisation: true,
+            free_surface: true,
+            terms: RateTerms {
+                delta: Some(0.1),
+                gradient_correction: true,
+                tic: true,
+                viscosity: true,
+                body_force: Some(Vector::new(0.0, -9.81)),
+            },
+            shifting: None,
+            integrator: Integrator::Rk4,
+            solids: Some(SolidPasses {
+                solids: 1,
+                ghosts: 10,
+                moving: true,
+                free: true,
+                no_slip: true,
+                undulating: 1,
+                mirrored: 0,
+                midline_stand_ins: true,
+            }),
+            relaxation: None,
+            volume_constraint: false,
+        };
+        let s = pipe.schedule();
+        use Executor::*;
+        assert_eq!(
+            s.stage,
+            [
+                SolidPlacement,
+                NeighbourSearch,
+                MidlineTags,
+                EquationOfState,
+                GhostPressure,
+                Renormalisation,
+                GhostDensityExtension,
+                FreeSurfaceDetection,
+                Rates,
+                BodyLoads
+            ]
+        );
+        assert_eq!(s.end_of_step, [StabilityGuards]);
+        let printed: Vec<Executor> = pipe.passes().iter().map(|p| p.executor).collect();
+        assert_eq!(printed.first(), Some(&SolidPlacement));
+        assert_eq!(printed.last(), Some(&StabilityGuards));
+    }
 
     #[test]
     fn the_stream_ramp_rises_smoothly_to_the_free_stream() {

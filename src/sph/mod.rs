@@ -27,6 +27,7 @@ pub mod particles;
 pub mod rates;
 pub mod renormalisation;
 pub mod shifting;
+pub mod support_pairs;
 pub mod visibility;
 
 use crate::math::Real;

@@ -436,6 +436,19 @@ impl NeighbourList {
         &self.zero_tags[..n]
     }
 
+    /// The most entries a row can hold (grows when a build finds more neighbours).
+    #[inline]
+    pub fn stride(&self) -> usize {
+        self.stride
+    }
+
+    /// Whether particle i's row is a restricted one ([`Self::restrict`]) and so may carry tags;
+    /// every other row's tags are 0.
+    #[inline]
+    pub fn is_restricted(&self, i: usize) -> bool {
+        self.row_of.get(i).is_some_and(|&row| row != NO_ROW)
+    }
+
     /// [`Self::within`] with each neighbour's tag ([`Self::restrict`]; 0 for none).
     #[inline(always)]
     pub fn within_tagged<'a, M: Metric>(

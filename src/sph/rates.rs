@@ -9,6 +9,7 @@ use super::free_surface::SurfaceClass;
 use super::kernel::WendlandC2;
 use super::momentum::{pressure_pair, viscous_pi, VISCOUS_EPS, VISCOUS_K};
 use super::neighbors::{Metric, NeighbourList};
+use super::support_pairs::SupportPairs;
 use super::visibility::{stand_in, StandInPair};
 use super::FluidParams;
 use crate::math::{Real, Vector};
@@ -61,7 +62,18 @@ pub struct RateInputs<'a> {
     /// Lower bound of F_ij = p_i + p_j for fluid–ghost pairs: 2 p_b with a free surface (a solid
     /// never pulls fluid in; negative pressures there are the surface's truncation), −∞ otherwise.
     pub ghost_pair_floor: Real,
+    /// The fluid rows' pairs within the support with −W'/r, as this stage's renormalisation
+    /// found them (`None` where that pass does not run; the loop then tests the list itself).
+    pub support: Option<&'a SupportPairs>,
 }
+
+/// How the δ-term enters a scene's rates loop: a compile-time parameter of [`rates_with`], so that
+/// no pair tests it.
+const DELTA_OFF: u8 = 0;
+/// δ-SPH: ψ_ij = 2(ρ_j − ρ_i).
+const DELTA_PLAIN: u8 = 1;
+/// δ+-SPH: ψ_ij with the renormalised gradients (spec §3).
+const DELTA_CORRECTED: u8 = 2;
 
 /// The `continuity` and `momentum` passes: fills `acc` with Du_i/Dt and `drho` with Dρ_i/Dt for the
 /// `acc.len()` fluid particles. Indices j ≥ `acc.len()` in the inputs are ghosts (spec §7): they
@@ -69,8 +81,55 @@ pub struct RateInputs<'a> {
 /// viscous term with u_j^visc on no-slip solids (not at all on free-slip ones), and the δ-term with
 /// ⟨∇ρ⟩ᴸ_j := ⟨∇ρ⟩ᴸ_i. Returns the number of pairs within
 /// the support.
+///
+/// The scene's terms choose one specialisation of the loop ([`rates_with`]: the δ-term's form and
+/// the viscous term are const parameters); within it a row is split where its ghosts begin (rows
+/// are in index order, fluid first), so the fluid–fluid and fluid–ghost pairs run in separate
+/// loops without a per-pair test, and only the rows that [`NeighbourList::restrict`] tagged (near a
+/// thin body's midline) read tags. The pairs are summed in row order as before the split.
 #[allow(clippy::too_many_arguments)]
 pub fn fluid_rates<M: Metric>(
+    fluid: &FluidParams,
+    kernel: &WendlandC2,
+    terms: &RateTerms,
+    metric: &M,
+    list: &NeighbourList,
+    input: RateInputs<'_>,
+    acc: &mut [Vector],
+    drho: &mut [Real],
+) -> u64 {
+    let delta = match terms.delta {
+        None => DELTA_OFF,
+        Some(_) if terms.gradient_correction => DELTA_CORRECTED,
+        Some(_) => DELTA_PLAIN,
+    };
+    macro_rules! run {
+        ($d:expr, $v:expr) => {
+            rates_with::<M, { $d }, { $v }>(fluid, kernel, terms, metric, list, input, acc, drho)
+        };
+    }
+    match (delta, terms.viscosity) {
+        (DELTA_OFF, false) => run!(DELTA_OFF, false),
+        (DELTA_OFF, true) => run!(DELTA_OFF, true),
+        (DELTA_PLAIN, false) => run!(DELTA_PLAIN, false),
+        (DELTA_PLAIN, true) => run!(DELTA_PLAIN, true),
+        (_, false) => run!(DELTA_CORRECTED, false),
+        (_, true) => run!(DELTA_CORRECTED, true),
+    }
+}
+
+/// Per-particle sums of the rates loop.
+#[derive(Clone, Copy)]
+struct RateSums {
+    div: Real,
+    diff: Real,
+    press: Vector,
+    visc: Vector,
+}
+
+/// [`fluid_rates`] for one δ-term form `DELTA` and viscous switch `VISC`.
+#[allow(clippy::too_many_arguments)]
+fn rates_with<M: Metric, const DELTA: u8, const VISC: bool>(
     fluid: &FluidParams,
     kernel: &WendlandC2,
     terms: &RateTerms,
@@ -83,8 +142,8 @@ pub fn fluid_rates<M: Metric>(
     let support2 = kernel.support() * kernel.support();
     let eps_h2 = VISCOUS_EPS * kernel.h * kernel.h;
     let delta_coeff = terms.delta.map_or(0.0, |d| d * kernel.h * fluid.c0);
-    let use_delta = terms.delta.is_some();
-    let correction = terms.gradient_correction && use_delta;
+    let use_delta = DELTA != DELTA_OFF;
+    let correction = DELTA == DELTA_CORRECTED;
     let visc_coeff = VISCOUS_K * fluid.rho0 * fluid.nu;
     let body = terms.body_force.unwrap_or_else(Vector::zeros);
     let RateInputs {
@@ -102,7 +161,9 @@ pub fn fluid_rates<M: Metric>(
         ghost_delta_rho,
         ghost_delta_grad,
         ghost_pair_floor,
+        support,
     } = input;
+    let support = support.filter(|sp| sp.rows() == acc.len());
     let inv_c0_sq = 1.0 / (fluid.c0 * fluid.c0);
 
     let nf = acc.len();
@@ -111,6 +172,7 @@ pub fn fluid_rates<M: Metric>(
         .enumerate()
         .with_min_len(256)
         .map(|(i, (a_out, d_out))| {
+            let ri = pos[i];
             let ui = vel[i];
             let rho_i = rho[i];
             let p_i = pressure[i];
@@ -123,92 +185,155 @@ pub fn fluid_rates<M: Metric>(
                 && surface_class
                     .get(i)
                     .is_none_or(|c| *c == SurfaceClass::Interior);
-            let mut div = 0.0;
-            let mut diff = 0.0;
-            let mut press = Vector::zeros();
-            let mut visc = Vector::zeros();
+            let mut sums = RateSums {
+                div: 0.0,
+                diff: 0.0,
+                press: Vector::zeros(),
+                visc: Vector::zeros(),
+            };
             let mut pairs = 0u64;
-            for (j, r_ji, r2, tag) in list.within_tagged(i, pos, metric, support2) {
-                pairs += 1;
-                let f = kernel.neg_derivative_over_r(r2.sqrt());
+            // A fluid neighbour j: the equations as they stand.
+            let fluid_pair = |sums: &mut RateSums, j: usize, r_ji: Vector, r2: Real, f: Real| {
                 let grad_w = r_ji * f; // ∇_i W_ij
                 let v_j = volume[j];
-                if tag != 0 {
-                    // Across a thin body's midline: j stands in for ghost g (sph::visibility).
-                    let g = (tag - 1) as usize;
-                    let t = stand_in(
-                        StandInPair {
-                            p_i,
-                            rho_i,
-                            u_i: ui,
-                            u_g: vel[nf + g],
-                            a_g: ghost_acc[g],
-                            visc_vel: (terms.viscosity && ghost_no_slip[g])
-                                .then(|| ghost_visc_vel[g]),
-                            body_force: body,
-                            r_ji,
-                            r2,
-                            grad_w,
-                            v_j,
-                        },
-                        ghost_pair_floor,
-                        eps_h2,
-                    );
-                    div += t.div;
-                    press += t.press;
-                    visc += t.visc;
-                    continue;
-                }
                 let rho_j = rho[j];
                 let u_ji = vel[j] - ui;
-                div += divergence_term(-u_ji, grad_w, v_j);
-                let ghost = j >= nf;
+                sums.div += divergence_term(-u_ji, grad_w, v_j);
+                if use_delta {
+                    let psi_ij = if correction {
+                        psi(rho_i, rho_j, gi, grad_rho[j], r_ji)
+                    } else {
+                        psi(rho_i, rho_j, gi, Vector::zeros(), r_ji)
+                    };
+                    sums.diff += diffusion_term(psi_ij, f, v_j);
+                }
+                sums.press += grad_w * (pressure_pair(p_i, pressure[j], tic_i) * v_j);
+                if VISC {
+                    sums.visc += grad_w * (viscous_pi(u_ji, r_ji, r2, eps_h2) * v_j);
+                }
+            };
+            // A ghost neighbour j (spec §7).
+            let ghost_pair = |sums: &mut RateSums, j: usize, r_ji: Vector, r2: Real, f: Real| {
+                let grad_w = r_ji * f; // ∇_i W_ij
+                let v_j = volume[j];
+                let g = j - nf;
+                sums.div += divergence_term(-(vel[j] - ui), grad_w, v_j);
                 if use_delta {
                     // Across a solid (a choice, ARCHITECTURE "Walls and bodies"): with the
                     // gradient correction, the ghost's linear extension of the fluid density
                     // (ρ^δ_j, ⟨∇ρ⟩^δ_j), so that no mass leaks into the solid; without it, the
                     // gradient the ghost pressure builds in, ρ_i (f − a_j)/c0², so that ψ_ij
                     // vanishes under hydrostatics.
-                    let psi_ij = if ghost && correction {
-                        let g = j - nf;
+                    let psi_ij = if correction {
                         psi(rho_i, ghost_delta_rho[g], gi, ghost_delta_grad[g], r_ji)
-                    } else if ghost {
-                        let g = (body - ghost_acc[j - nf]) * (rho_i * inv_c0_sq);
-                        psi(rho_i, rho_j, g, g, r_ji)
-                    } else if correction {
-                        psi(rho_i, rho_j, gi, grad_rho[j], r_ji)
                     } else {
-                        psi(rho_i, rho_j, gi, Vector::zeros(), r_ji)
+                        let grad = (body - ghost_acc[g]) * (rho_i * inv_c0_sq);
+                        psi(rho_i, rho[j], grad, grad, r_ji)
                     };
-                    diff += diffusion_term(psi_ij, f, v_j);
+                    sums.diff += diffusion_term(psi_ij, f, v_j);
                 }
-                if ghost {
-                    let g = j - nf;
-                    let mirror = ghost_mirror.get(g).copied().unwrap_or(false);
-                    let p_j = super::ghosts::pair_pressure(
-                        mirror,
-                        pressure[j],
-                        p_i,
-                        rho_i,
-                        ghost_acc.get(g).copied().unwrap_or_else(Vector::zeros),
-                        body,
-                        r_ji,
-                    );
-                    press += grad_w * ((p_i + p_j).max(ghost_pair_floor) * v_j);
-                    if terms.viscosity && ghost_no_slip[j - nf] {
-                        let u_visc = ghost_visc_vel[j - nf] - ui;
-                        visc += grad_w * (viscous_pi(u_visc, r_ji, r2, eps_h2) * v_j);
+                let mirror = ghost_mirror.get(g).copied().unwrap_or(false);
+                let p_j = super::ghosts::pair_pressure(
+                    mirror,
+                    pressure[j],
+                    p_i,
+                    rho_i,
+                    ghost_acc.get(g).copied().unwrap_or_else(Vector::zeros),
+                    body,
+                    r_ji,
+                );
+                sums.press += grad_w * ((p_i + p_j).max(ghost_pair_floor) * v_j);
+                if VISC && ghost_no_slip[g] {
+                    let u_visc = ghost_visc_vel[g] - ui;
+                    sums.visc += grad_w * (viscous_pi(u_visc, r_ji, r2, eps_h2) * v_j);
+                }
+            };
+            if let Some(row) = support
+                .filter(|_| !list.is_restricted(i))
+                .map(|sp| sp.row(i))
+            {
+                // This stage's pairs within the support, from the renormalisation pass.
+                let (fluid_js, ghost_js) = row.index.split_at(row.fluid);
+                let (fluid_fs, ghost_fs) = row.neg_dw_over_r.split_at(row.fluid);
+                for (&j, &f) in fluid_js.iter().zip(fluid_fs) {
+                    let j = j as usize;
+                    let r_ji = metric.delta(pos[j], ri);
+                    fluid_pair(&mut sums, j, r_ji, r_ji.norm_squared(), f);
+                }
+                for (&j, &f) in ghost_js.iter().zip(ghost_fs) {
+                    let j = j as usize;
+                    let r_ji = metric.delta(pos[j], ri);
+                    ghost_pair(&mut sums, j, r_ji, r_ji.norm_squared(), f);
+                }
+                pairs = row.index.len() as u64;
+            } else {
+                let row = list.of(i);
+                let split = row.partition_point(|&j| (j as usize) < nf);
+                let (fluid_row, ghost_row) = row.split_at(split);
+                if list.is_restricted(i) {
+                    let tags = &list.tags_of(i)[..split];
+                    for (&j, &tag) in fluid_row.iter().zip(tags) {
+                        let j = j as usize;
+                        let r_ji = metric.delta(pos[j], ri);
+                        let r2 = r_ji.norm_squared();
+                        if r2 >= support2 {
+                            continue;
+                        }
+                        pairs += 1;
+                        let f = kernel.neg_derivative_over_r(r2.sqrt());
+                        if tag == 0 {
+                            fluid_pair(&mut sums, j, r_ji, r2, f);
+                            continue;
+                        }
+                        // Across a thin body's midline: j stands in for ghost g (sph::visibility).
+                        let g = (tag - 1) as usize;
+                        let t = stand_in(
+                            StandInPair {
+                                p_i,
+                                rho_i,
+                                u_i: ui,
+                                u_g: vel[nf + g],
+                                a_g: ghost_acc[g],
+                                visc_vel: (VISC && ghost_no_slip[g]).then(|| ghost_visc_vel[g]),
+                                body_force: body,
+                                r_ji,
+                                r2,
+                                grad_w: r_ji * f,
+                                v_j: volume[j],
+                            },
+                            ghost_pair_floor,
+                            eps_h2,
+                        );
+                        sums.div += t.div;
+                        sums.press += t.press;
+                        sums.visc += t.visc;
                     }
                 } else {
-                    press += grad_w * (pressure_pair(p_i, pressure[j], tic_i) * v_j);
-                    if terms.viscosity {
-                        visc += grad_w * (viscous_pi(u_ji, r_ji, r2, eps_h2) * v_j);
+                    for &j in fluid_row {
+                        let j = j as usize;
+                        let r_ji = metric.delta(pos[j], ri);
+                        let r2 = r_ji.norm_squared();
+                        if r2 < support2 {
+                            pairs += 1;
+                            let f = kernel.neg_derivative_over_r(r2.sqrt());
+                            fluid_pair(&mut sums, j, r_ji, r2, f);
+                        }
+                    }
+                }
+                for &j in ghost_row {
+                    let j = j as usize;
+                    let r_ji = metric.delta(pos[j], ri);
+                    let r2 = r_ji.norm_squared();
+                    if r2 < support2 {
+                        pairs += 1;
+                        let f = kernel.neg_derivative_over_r(r2.sqrt());
+                        ghost_pair(&mut sums, j, r_ji, r2, f);
                     }
                 }
             }
             let inv_rho = 1.0 / rho_i;
-            *a_out = (visc * visc_coeff - press) * inv_rho + body;
-            *d_out = rho_i * div + delta_coeff * diff;
+            *a_out = (sums.visc * visc_coeff - sums.press) * inv_rho + body;
+            *d_out = rho_i * sums.div + delta_coeff * sums.diff;
             pairs
         })
         .sum()
@@ -281,6 +406,7 @@ mod tests {
             ghost_delta_rho: &[],
             ghost_delta_grad: &[],
             ghost_pair_floor: Real::NEG_INFINITY,
+            support: None,
         };
         fluid_rates(
             &fluid,
@@ -348,6 +474,7 @@ mod tests {
             ghost_delta_rho: &[],
             ghost_delta_grad: &[],
             ghost_pair_floor: Real::NEG_INFINITY,
+            support: None,
         };
         fluid_rates(
             &fluid,

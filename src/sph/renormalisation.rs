@@ -6,10 +6,12 @@
 //! λ_i = smallest eigenvalue of L_i⁻¹;  ν_i = −L_i Σ_j ∇_i W_ij V_j (points out of the fluid).
 //! Where det L_i⁻¹ < [`MIN_DETERMINANT`] (isolated or splashing particles) L_i = I.
 
+use rayon::iter::Either;
 use rayon::prelude::*;
 
 use super::kernel::WendlandC2;
 use super::neighbors::{Metric, NeighbourList};
+use super::support_pairs::{SupportPairs, SupportRowMut};
 use crate::math::{Matrix, Real, Vector};
 
 /// Below this determinant of L_i⁻¹ the renormalisation is replaced by the identity (a choice: a flat
@@ -80,11 +82,63 @@ pub fn renormalise<M: Metric>(
     out: &mut Renormalisation,
 ) -> u64 {
     let n = out.grad_rho.len();
-    renormalise_first(n, kernel, metric, list, pos, rho, volume, out)
+    renormalise_first(n, kernel, metric, list, pos, rho, volume, out, None)
+}
+
+/// What one row of the loop yields: L_i, ⟨∇ρ⟩ᴸ_i, λ_i, ν_i and the pairs within the support.
+type RowSums = (Matrix, Vector, Real, Vector, u64);
+
+/// L_i⁻¹ and the two gradient sums of particle i in one pass over its neighbours; with `STORE`,
+/// the pairs within the support and their −W'/r go into `row` as well
+/// ([`SupportPairs`], for the main pass).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn row_sums<M: Metric, const STORE: bool>(
+    i: usize,
+    n_fluid: usize,
+    kernel: &WendlandC2,
+    metric: &M,
+    list: &NeighbourList,
+    pos: &[Vector],
+    rho: &[Real],
+    volume: &[Real],
+    row: Option<SupportRowMut<'_>>,
+) -> RowSums {
+    let support2 = kernel.support() * kernel.support();
+    let rho_i = rho[i];
+    let mut m = Matrix::zeros();
+    let mut g = Vector::zeros();
+    let mut s = Vector::zeros();
+    let mut pairs = 0u64;
+    let mut fluid = 0u32;
+    let mut row = row;
+    for (j, r_ji, r2) in list.within(i, pos, metric, support2) {
+        let f = kernel.neg_derivative_over_r(r2.sqrt());
+        if STORE {
+            if let Some(row) = row.as_mut() {
+                row.index[pairs as usize] = j as u32;
+                row.neg_dw_over_r[pairs as usize] = f;
+            }
+            fluid += u32::from(j < n_fluid);
+        }
+        pairs += 1;
+        // ∇_i W_ij V_j = (−W'/r) r_ji V_j.
+        let gw = r_ji * (f * volume[j]);
+        m += gw * r_ji.transpose();
+        g += gw * (rho[j] - rho_i);
+        s += gw;
+    }
+    if let Some(row) = row {
+        *row.count = pairs as u32;
+        *row.fluid = fluid;
+    }
+    let l = renormalisation_matrix(&m);
+    (l, l * g, smallest_eigenvalue(&m), -(l * s), pairs)
 }
 
 /// The `renormalisation` pass for the first `n` particles of `out` (the fluid, when ghosts follow:
-/// their entries are the caller's, and they take part here only as neighbours j).
+/// their entries are the caller's, and they take part here only as neighbours j). With `support`,
+/// it also records each row's pairs within the support for the main pass ([`SupportPairs`]).
 #[allow(clippy::too_many_arguments)]
 pub fn renormalise_first<M: Metric>(
     n: usize,
@@ -95,50 +149,42 @@ pub fn renormalise_first<M: Metric>(
     rho: &[Real],
     volume: &[Real],
     out: &mut Renormalisation,
+    support: Option<&mut SupportPairs>,
 ) -> u64 {
-    let support2 = kernel.support() * kernel.support();
-    // L_i⁻¹ and the two gradient sums of particle i: one pass over its neighbours.
-    let sums = |i: usize| {
-        let rho_i = rho[i];
-        let mut m = Matrix::zeros();
-        let mut g = Vector::zeros();
-        let mut s = Vector::zeros();
-        let mut pairs = 0u64;
-        for (j, r_ji, r2) in list.within(i, pos, metric, support2) {
-            pairs += 1;
-            // ∇_i W_ij V_j = (−W'/r) r_ji V_j.
-            let gw = r_ji * (kernel.neg_derivative_over_r(r2.sqrt()) * volume[j]);
-            m += gw * r_ji.transpose();
-            g += gw * (rho[j] - rho_i);
-            s += gw;
+    let store = support.is_some();
+    let rows = match support {
+        Some(sp) => {
+            sp.size_for(n, list.stride());
+            Either::Left(sp.rows_mut().map(Some))
         }
-        let l = renormalisation_matrix(&m);
-        (l, l * g, smallest_eigenvalue(&m), -(l * s), pairs)
+        None => Either::Right((0..n).into_par_iter().map(|_| None)),
     };
-    let fields = out.grad_rho[..n]
+    let matrices = if out.l.is_empty() {
+        Either::Left((0..n).into_par_iter().map(|_| None))
+    } else {
+        Either::Right(out.l[..n].par_iter_mut().map(Some))
+    };
+    out.grad_rho[..n]
         .par_iter_mut()
         .zip(out.lambda[..n].par_iter_mut())
         .zip(out.normal[..n].par_iter_mut())
+        .zip(matrices)
+        .zip(rows)
         .enumerate()
-        .with_min_len(256);
-    if out.l.is_empty() {
-        fields
-            .map(|(i, ((grad, lambda), normal))| {
-                let (_, gr, la, nu, pairs) = sums(i);
-                (*grad, *lambda, *normal) = (gr, la, nu);
-                pairs
-            })
-            .sum()
-    } else {
-        fields
-            .zip(out.l[..n].par_iter_mut())
-            .map(|((i, ((grad, lambda), normal)), l_out)| {
-                let (l, gr, la, nu, pairs) = sums(i);
-                (*l_out, *grad, *lambda, *normal) = (l, gr, la, nu);
-                pairs
-            })
-            .sum()
-    }
+        .with_min_len(256)
+        .map(|(i, ((((grad, lambda), normal), l_out), row))| {
+            let (l, gr, la, nu, pairs) = if store {
+                row_sums::<M, true>(i, n, kernel, metric, list, pos, rho, volume, row)
+            } else {
+                row_sums::<M, false>(i, n, kernel, metric, list, pos, rho, volume, row)
+            };
+            (*grad, *lambda, *normal) = (gr, la, nu);
+            if let Some(l_out) = l_out {
+                *l_out = l;
+            }
+            pairs
+        })
+        .sum()
 }
 
 #[cfg(test)]
