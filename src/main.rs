@@ -353,15 +353,24 @@ fn explain(scene: &Scene, particles: usize, packing: &PackingReport) {
         println!("  body `{}`: ghosts {:?}", s.name, s.ghost_layout);
     }
     println!("  {}", packing_line(packing));
-    println!("passes (in order):");
-    for (k, p) in scene.pipeline().passes().iter().enumerate() {
+    println!("passes (in the order the solver runs them):");
+    let passes = scene.pipeline().passes();
+    for (k, p) in passes.iter().enumerate() {
         let when = match p.schedule {
             sph_cosim::solver::PassSchedule::EveryStage => "every stage",
             sph_cosim::solver::PassSchedule::FirstStage => "once per step",
             sph_cosim::solver::PassSchedule::EndOfStep => "end of step",
         };
-        println!("  {:>2}. {:<24} [{when}] {}", k + 1, p.name, p.detail);
+        // Passes computed by the loop of the pass before them (the fused rates terms).
+        let fused = k > 0 && passes[k - 1].executor == p.executor;
+        let name = if fused {
+            format!("+ {}", p.name)
+        } else {
+            p.name.to_string()
+        };
+        println!("  {:>2}. {:<24} [{when}] {}", k + 1, name, p.detail);
     }
+    println!("  (+: computed in the same loop as the pass above it)");
 }
 
 /// One line on the initial packing near the solids.

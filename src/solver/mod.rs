@@ -25,7 +25,9 @@ use serde::Serialize;
 pub use boundary::Boundary;
 pub use deformation::{DeformationState, Propulsion};
 pub use integrator::Integrator;
-pub use pipeline::{PassInfo, PassSchedule, Pipeline, RelaxationZone, SolidPasses};
+pub use pipeline::{
+    Executor, PassInfo, PassSchedule, Pipeline, RelaxationZone, Schedule, SolidPasses,
+};
 
 use crate::body::{BodyLoads, BodyState, SolidSetup, UndulationInput};
 use crate::sph::ghosts::{
@@ -344,6 +346,8 @@ pub struct Solver {
     boundary: Option<Boundary>,
     /// Σ m_i/ρ_i of the initial particles: the volume a confined fluid keeps.
     initial_volume: Real,
+    /// The executors the pipeline compiles to, in order (`Pipeline::schedule`).
+    schedule: Schedule,
 }
 
 impl Solver {
@@ -390,6 +394,7 @@ impl Solver {
             closed: [!d.periodic[0], !d.periodic[1]],
         };
         let initial_volume = fluid_volume(&particles);
+        let schedule = config.pipeline.schedule();
         let mut s = Self {
             config,
             kernel,
@@ -406,6 +411,7 @@ impl Solver {
             last_dt: 0.0,
             boundary,
             initial_volume,
+            schedule,
         };
         s.size_workspace();
         let stand_ins = s
@@ -828,12 +834,63 @@ impl Solver {
         self.stats.rhs_seconds += spent;
     }
 
-    /// One right-hand-side evaluation at the current (stage) state. `last_of_step` asks for the
-    /// solids' loads even where no free DOF needs them (outputs).
+    /// One right-hand-side evaluation at the current (stage) state: the executors of the
+    /// pipeline's schedule in order (`Pipeline::schedule`, the list `--explain` prints).
+    /// `last_of_step` asks for the solids' loads even where no free DOF needs them (outputs).
     fn rhs<M: Metric>(&mut self, metric: &M, first_of_step: bool, last_of_step: bool) -> u64 {
-        self.sync_combined();
-        self.ensure_list(metric);
-        self.tag_midlines(metric);
+        let mut pairs = 0;
+        let mut renormalised = false;
+        for k in 0..self.schedule.stage.len() {
+            match self.schedule.stage[k] {
+                Executor::SolidPlacement => self.sync_combined(),
+                Executor::NeighbourSearch => self.ensure_list(metric),
+                Executor::MidlineTags => self.tag_midlines(metric),
+                Executor::EquationOfState => self.equation_of_state(),
+                Executor::GhostPressure => self.ghost_pressure(metric),
+                Executor::Renormalisation => {
+                    pairs += self.renormalisation(metric);
+                    renormalised = true;
+                }
+                Executor::GhostDensityExtension => self.ghost_density_extension(metric),
+                Executor::FreeSurfaceDetection if first_of_step => self.free_surface(metric),
+                Executor::Rates => pairs += self.rates(metric, renormalised),
+                Executor::BodyLoads => self.solid_loads(metric, last_of_step),
+                _ => {}
+            }
+        }
+        self.stats.rhs_evaluations += 1;
+        self.stats.rhs_pairs += pairs;
+        pairs
+    }
+
+    /// The `equation_of_state` pass (spec §2): p_i and V_i of the fluid.
+    fn equation_of_state(&mut self) {
+        let t = Instant::now();
+        let p = &self.particles;
+        let nf = p.len();
+        eos::pressures_and_volumes(
+            &self.config.fluid,
+            &p.rho,
+            &p.mass,
+            &mut self.work.pressure[..nf],
+            &mut self.work.volume[..nf],
+        );
+        let spent = t.elapsed().as_secs_f64();
+        self.stats.eos_seconds += spent;
+        self.stats.rhs_seconds += spent;
+    }
+
+    /// The ghost pressure at the fluid's body-force floor (2 p_b with a free surface).
+    fn ghost_floor(&self) -> Real {
+        if self.config.pipeline.free_surface {
+            2.0 * self.config.fluid.background_pressure
+        } else {
+            Real::NEG_INFINITY
+        }
+    }
+
+    /// The `ghost_pressure` pass (spec §7): p_j, ρ_j, V_j, m_j and u_j^visc of every ghost.
+    fn ghost_pressure<M: Metric>(&mut self, metric: &M) {
         let t = Instant::now();
         let Self {
             config,
@@ -845,128 +902,194 @@ impl Solver {
             boundary,
             ..
         } = self;
-        let pipe = &config.pipeline;
+        let Some(b) = boundary.as_mut() else {
+            return;
+        };
         let fluid = &config.fluid;
         let nf = p.len();
-        let body_force = pipe.terms.body_force.unwrap_or_else(Vector::zeros);
-        let ghost_floor = if pipe.free_surface {
-            2.0 * fluid.background_pressure
-        } else {
-            Real::NEG_INFINITY
-        };
-        let mut clock = Instant::now();
-        let mut lap = |slot: &mut Real| {
-            let now = Instant::now();
-            *slot += (now - clock).as_secs_f64();
-            clock = now;
-        };
-        eos::pressures_and_volumes(
+        let body_force = config
+            .pipeline
+            .terms
+            .body_force
+            .unwrap_or_else(Vector::zeros);
+        let (pf, pg) = work.pressure.split_at_mut(nf);
+        let (_, vg) = work.volume.split_at_mut(nf);
+        let (_, mg) = work.all_mass.split_at_mut(nf);
+        let (_, rg) = work.all_rho.split_at_mut(nf);
+        let (_, ghost_pairs) = ghost_pressure(
             fluid,
-            &p.rho,
-            &p.mass,
-            &mut work.pressure[..nf],
-            &mut work.volume[..nf],
-        );
-        lap(&mut stats.eos_seconds);
-        let mut pairs = 0;
-        if let Some(b) = boundary.as_mut() {
-            let (pf, pg) = work.pressure.split_at_mut(nf);
-            let (_, vg) = work.volume.split_at_mut(nf);
-            let (_, mg) = work.all_mass.split_at_mut(nf);
-            let (_, rg) = work.all_rho.split_at_mut(nf);
-            let (_, ghost_pairs) = ghost_pressure(
-                fluid,
-                kernel,
-                metric,
-                list,
+            kernel,
+            metric,
+            list,
+            body_force,
+            if config.pipeline.free_surface {
+                fluid.background_pressure
+            } else {
+                Real::NEG_INFINITY
+            },
+            GhostInputs {
+                pos: &work.all_pos,
+                vel: &work.all_vel,
+                rho: &p.rho,
+                pressure: pf,
+                acc: &b.acc,
+                ghost_volume: &b.volume,
+                no_slip: &b.no_slip,
+                mirror: &b.mirror,
                 body_force,
-                if pipe.free_surface {
-                    fluid.background_pressure
-                } else {
-                    Real::NEG_INFINITY
-                },
-                GhostInputs {
-                    pos: &work.all_pos,
-                    vel: &work.all_vel,
-                    rho: &p.rho,
-                    pressure: pf,
-                    acc: &b.acc,
-                    ghost_volume: &b.volume,
-                    no_slip: &b.no_slip,
-                    mirror: &b.mirror,
-                    body_force,
-                    n_fluid: nf,
-                },
-                GhostValues {
-                    pressure: pg,
-                    rho: rg,
-                    volume: vg,
-                    mass: mg,
-                    visc_vel: &mut b.visc_vel,
-                    active: &mut b.active,
-                },
-            );
-            stats.ghost_pairs += ghost_pairs;
-            stats.fluid_ghost_pairs += ghost_pairs;
-            lap(&mut stats.ghost_seconds);
+                n_fluid: nf,
+            },
+            GhostValues {
+                pressure: pg,
+                rho: rg,
+                volume: vg,
+                mass: mg,
+                visc_vel: &mut b.visc_vel,
+                active: &mut b.active,
+            },
+        );
+        stats.ghost_pairs += ghost_pairs;
+        stats.fluid_ghost_pairs += ghost_pairs;
+        let spent = t.elapsed().as_secs_f64();
+        stats.ghost_seconds += spent;
+        stats.rhs_seconds += spent;
+    }
+
+    /// The `renormalisation` pass (spec §3, §6): L_i, ⟨∇ρ⟩ᴸ_i, λ_i, ν_i, and this stage's pairs
+    /// within the support for the rates loop. Returns the pairs visited.
+    fn renormalisation<M: Metric>(&mut self, metric: &M) -> u64 {
+        let t = Instant::now();
+        let nf = self.particles.len();
+        let Self {
+            kernel,
+            particles: p,
+            list,
+            work,
+            stats,
+            boundary,
+            ..
+        } = self;
+        let (pos, rho): (&[Vector], &[Real]) = if boundary.is_some() {
+            (&work.all_pos, &work.all_rho)
+        } else {
+            (&p.pos, &p.rho)
+        };
+        let pairs = renormalise_first(
+            nf,
+            kernel,
+            metric,
+            list,
+            pos,
+            rho,
+            &work.volume,
+            &mut work.renorm,
+            Some(&mut work.support),
+        );
+        let spent = t.elapsed().as_secs_f64();
+        stats.renormalisation_seconds += spent;
+        stats.rhs_seconds += spent;
+        pairs
+    }
+
+    /// The `ghost_density_extension` pass: ρ^δ_j and ⟨∇ρ⟩^δ_j of every ghost for the δ-term.
+    fn ghost_density_extension<M: Metric>(&mut self, metric: &M) {
+        let t = Instant::now();
+        let nf = self.particles.len();
+        let Self {
+            config,
+            kernel,
+            list,
+            work,
+            stats,
+            boundary,
+            ..
+        } = self;
+        if boundary.is_none() {
+            return;
         }
+        stats.ghost_pairs += ghost_density_extension(
+            &config.fluid,
+            kernel,
+            metric,
+            list,
+            &work.all_pos,
+            &work.all_rho,
+            &work.renorm.grad_rho,
+            nf,
+            &mut work.ghost_delta_rho,
+            &mut work.ghost_delta_grad,
+        );
+        let spent = t.elapsed().as_secs_f64();
+        stats.ghost_seconds += spent;
+        stats.rhs_seconds += spent;
+    }
+
+    /// The `free_surface_detection` pass (spec §6), at the first right-hand side of a step; λ and
+    /// ν are kept for the end-of-step shifting.
+    fn free_surface<M: Metric>(&mut self, metric: &M) {
+        let t = Instant::now();
+        let nf = self.particles.len();
+        let Self {
+            kernel,
+            particles: p,
+            list,
+            work,
+            stats,
+            boundary,
+            ..
+        } = self;
+        let pos: &[Vector] = if boundary.is_some() {
+            &work.all_pos
+        } else {
+            &p.pos
+        };
+        let n = free_surface::detect(
+            kernel,
+            metric,
+            list,
+            free_surface::SurfaceInputs {
+                pos,
+                volume: &work.volume,
+                lambda: &work.renorm.lambda,
+                nu: &work.renorm.normal,
+                l: &work.renorm.l,
+            },
+            free_surface::SurfaceOutputs {
+                surface: &mut work.surface,
+                class: &mut work.class,
+                normal: &mut work.surface_normal,
+                n_fluid: nf,
+            },
+        );
+        stats.surface_particles = n as u64;
+        work.surface_lambda.copy_from_slice(&work.renorm.lambda);
+        let spent = t.elapsed().as_secs_f64();
+        stats.free_surface_seconds += spent;
+        stats.rhs_seconds += spent;
+    }
+
+    /// The fused `continuity` … `body_force` loop (spec §3–4): Du_i/Dt and Dρ_i/Dt. With
+    /// `renormalised`, it reads this stage's pairs within the support from that pass. Returns the
+    /// pairs visited.
+    fn rates<M: Metric>(&mut self, metric: &M, renormalised: bool) -> u64 {
+        let t = Instant::now();
+        let ghost_floor = self.ghost_floor();
+        let Self {
+            config,
+            kernel,
+            particles: p,
+            list,
+            work,
+            stats,
+            boundary,
+            ..
+        } = self;
+        let pipe = &config.pipeline;
         let (pos, vel, rho): (&[Vector], &[Vector], &[Real]) = if boundary.is_some() {
             (&work.all_pos, &work.all_vel, &work.all_rho)
         } else {
             (&p.pos, &p.vel, &p.rho)
         };
-        if pipe.renormalisation {
-            pairs += renormalise_first(
-                nf,
-                kernel,
-                metric,
-                list,
-                pos,
-                rho,
-                &work.volume,
-                &mut work.renorm,
-                Some(&mut work.support),
-            );
-            lap(&mut stats.renormalisation_seconds);
-            if boundary.is_some() && pipe.terms.gradient_correction && pipe.terms.delta.is_some() {
-                stats.ghost_pairs += ghost_density_extension(
-                    fluid,
-                    kernel,
-                    metric,
-                    list,
-                    pos,
-                    rho,
-                    &work.renorm.grad_rho,
-                    nf,
-                    &mut work.ghost_delta_rho,
-                    &mut work.ghost_delta_grad,
-                );
-                lap(&mut stats.ghost_seconds);
-            }
-        }
-        if pipe.free_surface && first_of_step {
-            let n = free_surface::detect(
-                kernel,
-                metric,
-                list,
-                free_surface::SurfaceInputs {
-                    pos,
-                    volume: &work.volume,
-                    lambda: &work.renorm.lambda,
-                    nu: &work.renorm.normal,
-                    l: &work.renorm.l,
-                },
-                free_surface::SurfaceOutputs {
-                    surface: &mut work.surface,
-                    class: &mut work.class,
-                    normal: &mut work.surface_normal,
-                    n_fluid: nf,
-                },
-            );
-            stats.surface_particles = n as u64;
-            work.surface_lambda.copy_from_slice(&work.renorm.lambda);
-            lap(&mut stats.free_surface_seconds);
-        }
         let (ghost_visc_vel, ghost_no_slip, ghost_acc, ghost_mirror): (
             &[Vector],
             &[bool],
@@ -991,10 +1114,10 @@ impl Solver {
             ghost_delta_rho: &work.ghost_delta_rho,
             ghost_delta_grad: &work.ghost_delta_grad,
             ghost_pair_floor: ghost_floor,
-            support: pipe.renormalisation.then_some(&work.support),
+            support: renormalised.then_some(&work.support),
         };
         let rate_pairs = fluid_rates(
-            fluid,
+            &config.fluid,
             kernel,
             &pipe.terms,
             metric,
@@ -1003,26 +1126,69 @@ impl Solver {
             &mut p.acc,
             &mut p.drho,
         );
-        pairs += rate_pairs;
         stats.rates_pairs += rate_pairs;
-        lap(&mut stats.rates_seconds);
-        if let Some(b) = boundary.as_mut() {
-            if b.free || last_of_step {
-                let inputs = GhostInputs {
-                    pos: &work.all_pos,
-                    vel: &work.all_vel,
-                    rho: &p.rho,
-                    pressure: &work.pressure,
-                    acc: &b.acc,
-                    ghost_volume: &b.volume,
-                    no_slip: &b.no_slip,
-                    mirror: &b.mirror,
-                    body_force,
-                    n_fluid: nf,
-                };
-                let visc = pipe.terms.viscosity;
-                let ghost_pairs = ghost_loads(
-                    fluid,
+        let spent = t.elapsed().as_secs_f64();
+        stats.rates_seconds += spent;
+        stats.rhs_seconds += spent;
+        rate_pairs
+    }
+
+    /// The `body_forces` and `rigid_body_dynamics` passes (spec §8–9): every stage with a free
+    /// DOF, else at the step's last stage (outputs).
+    fn solid_loads<M: Metric>(&mut self, metric: &M, last_of_step: bool) {
+        let t = Instant::now();
+        let ghost_floor = self.ghost_floor();
+        let Self {
+            config,
+            kernel,
+            particles: p,
+            list,
+            work,
+            stats,
+            boundary,
+            ..
+        } = self;
+        let Some(b) = boundary.as_mut() else {
+            return;
+        };
+        if b.free || last_of_step {
+            let nf = p.len();
+            let body_force = config
+                .pipeline
+                .terms
+                .body_force
+                .unwrap_or_else(Vector::zeros);
+            let inputs = GhostInputs {
+                pos: &work.all_pos,
+                vel: &work.all_vel,
+                rho: &p.rho,
+                pressure: &work.pressure,
+                acc: &b.acc,
+                ghost_volume: &b.volume,
+                no_slip: &b.no_slip,
+                mirror: &b.mirror,
+                body_force,
+                n_fluid: nf,
+            };
+            let visc = config.pipeline.terms.viscosity;
+            let ghost_pairs = ghost_loads(
+                &config.fluid,
+                kernel,
+                metric,
+                list,
+                visc,
+                ghost_floor,
+                inputs,
+                &work.volume,
+                &b.visc_vel,
+                &mut b.loads,
+            );
+            // The stand-ins' share (sph::visibility), into the same loads.
+            let stand_in_pairs = if b.midlines.is_empty() {
+                0
+            } else {
+                stand_in_loads(
+                    &config.fluid,
                     kernel,
                     metric,
                     list,
@@ -1032,34 +1198,15 @@ impl Solver {
                     &work.volume,
                     &b.visc_vel,
                     &mut b.loads,
-                );
-                // The stand-ins' share (sph::visibility), into the same loads.
-                let stand_in_pairs = if b.midlines.is_empty() {
-                    0
-                } else {
-                    stand_in_loads(
-                        fluid,
-                        kernel,
-                        metric,
-                        list,
-                        visc,
-                        ghost_floor,
-                        inputs,
-                        &work.volume,
-                        &b.visc_vel,
-                        &mut b.loads,
-                    )
-                };
-                b.sum_loads();
-                b.accelerate(body_force);
-                stats.ghost_pairs += ghost_pairs + stand_in_pairs;
-            }
-            lap(&mut stats.ghost_seconds);
+                )
+            };
+            b.sum_loads();
+            b.accelerate(body_force);
+            stats.ghost_pairs += ghost_pairs + stand_in_pairs;
         }
-        stats.rhs_evaluations += 1;
-        stats.rhs_pairs += pairs;
-        stats.rhs_seconds += t.elapsed().as_secs_f64();
-        pairs
+        let spent = t.elapsed().as_secs_f64();
+        stats.ghost_seconds += spent;
+        stats.rhs_seconds += spent;
     }
 
     fn save_start(&mut self) {
@@ -1114,14 +1261,20 @@ impl Solver {
             Integrator::Rk4 => self.rk4(metric, dt),
             Integrator::Leapfrog => self.leapfrog(metric, dt),
         }
-        if self.config.pipeline.shifting.is_some() {
-            self.shift(metric, dt);
-        }
-        if let Some(z) = self.config.pipeline.relaxation {
-            relax(&mut self.particles, &z, dt, self.time + dt);
-        }
-        if self.config.pipeline.volume_constraint {
-            volume_constraint(&mut self.particles, self.initial_volume);
+        for k in 0..self.schedule.end_of_step.len() {
+            match self.schedule.end_of_step[k] {
+                Executor::ParticleShifting => self.shift(metric, dt),
+                Executor::RelaxationZone => {
+                    if let Some(z) = self.config.pipeline.relaxation {
+                        relax(&mut self.particles, &z, dt, self.time + dt);
+                    }
+                }
+                Executor::VolumeConstraint => {
+                    volume_constraint(&mut self.particles, self.initial_volume)
+                }
+                // The guards close the list: they decide below whether the step stands.
+                _ => {}
+            }
         }
         let p = &self.particles;
         let overflow =
