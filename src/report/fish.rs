@@ -93,7 +93,8 @@ fn kinematics(scene: &Scene) -> (Real, Real, Real, Real) {
 /// `fish_free` at one resolution: `cruise_speed` (mean surge speed over the last complete period,
 /// m/s) and `cruise_speed_body_lengths` (L/s), `slip_ratio` = U/(λ f), `strouhal` = f A/U with the
 /// tail's peak-to-peak excursion A = 2 h_max, `reynolds` = U L/ν, and `period_speed_change`, the
-/// relative change of the period mean over the last period (small once the cruise is periodic).
+/// relative change of the period mean over the last period (small once the cruise is periodic),
+/// and `cruise_speed_last_half`, the mean over the later half of the complete periods.
 pub fn fish_free(
     scene: &Scene,
     solver: &mut Solver,
@@ -124,6 +125,15 @@ pub fn fish_free(
     metrics.insert("reynolds".into(), u * length / scene.fluid.viscosity);
     metrics.insert("period_speed_change".into(), ((u - prev.speed) / u).abs());
     metrics.insert("complete_periods".into(), periods.len() as Real);
+    // The mean over the later half of the complete periods: where the period means wander (at
+    // 20 per L by ±5 % over tens of periods, docs/swimming.md), a steadier figure than the last one.
+    let half = &periods[periods.len() / 2..];
+    if !half.is_empty() {
+        metrics.insert(
+            "cruise_speed_last_half".into(),
+            half.iter().map(|p| p.speed).sum::<Real>() / half.len() as Real,
+        );
+    }
     metrics.insert("mean_power_last_period".into(), last.power);
     for (k, p) in periods.iter().enumerate() {
         metrics.insert(format!("period_{k:02}_speed"), p.speed);
