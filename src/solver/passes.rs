@@ -1,0 +1,556 @@
+//! The passes of one right-hand side and of the end of a step (the executors of
+//! `Pipeline::schedule`, in the order `--explain` prints): each method runs one pass over the
+//! solver's arrays and adds its wall time to its timer.
+
+use std::time::Instant;
+
+use super::*;
+use rayon::prelude::*;
+impl Solver {
+    /// With solids: places the ghosts (if any solid moves) and copies the fluid's positions,
+    /// velocities, densities and masses in front of the ghosts' in the combined arrays.
+    pub(super) fn sync_combined(&mut self) {
+        let Some(b) = &mut self.boundary else {
+            return;
+        };
+        let t = Instant::now();
+        if b.moving {
+            b.place();
+        }
+        let p = &self.particles;
+        let w = &mut self.work;
+        let nf = p.len();
+        w.all_pos[..nf].copy_from_slice(&p.pos);
+        match (&self.metric, b.moving) {
+            // A moving solid may cross a periodic edge: its ghosts take part wrapped into the box.
+            (MetricKind::Periodic(m), true) => {
+                for (x, g) in w.all_pos[nf..].iter_mut().zip(&b.pos) {
+                    *x = m.wrap(*g);
+                }
+            }
+            _ => w.all_pos[nf..].copy_from_slice(&b.pos),
+        }
+        w.all_vel[..nf].copy_from_slice(&p.vel);
+        w.all_vel[nf..].copy_from_slice(&b.vel);
+        w.all_rho[..nf].copy_from_slice(&p.rho);
+        w.all_mass[..nf].copy_from_slice(&p.mass);
+        // Part of the right-hand side's cost, and of the solids' share of it.
+        let spent = t.elapsed().as_secs_f64();
+        self.stats.ghost_seconds += spent;
+        self.stats.rhs_seconds += spent;
+    }
+
+    pub(super) fn ensure_list<M: Metric>(&mut self, metric: &M) {
+        let pos = if self.boundary.is_some() {
+            &self.work.all_pos
+        } else {
+            &self.particles.pos
+        };
+        if !self.list.is_valid_for(pos, metric) {
+            let t = Instant::now();
+            self.list.build(pos, metric);
+            self.stats.neighbour_seconds += t.elapsed().as_secs_f64();
+            self.stats.neighbour_builds += 1;
+            if self.step_overflow.is_none() {
+                self.step_overflow = self.list.overflow();
+            }
+        }
+    }
+
+    /// Tags the fluid pairs across the undulating solids' midlines for this stage, so that they
+    /// interact as fluid–ghost pairs (`sph::visibility`; the midlines moved with the ghosts in
+    /// [`Self::sync_combined`]).
+    pub(super) fn tag_midlines<M: Metric>(&mut self, metric: &M) {
+        let Some(b) = &mut self.boundary else {
+            return;
+        };
+        if b.midlines.is_empty() {
+            return;
+        }
+        let t = Instant::now();
+        b.midlines.wrap_into(metric);
+        let reach = self.list.cutoff() + 2.0 * self.list.skin();
+        let tagged = tag_across_midlines(
+            &mut self.list,
+            self.particles.len(),
+            &self.work.all_pos,
+            metric,
+            &b.midlines,
+            reach,
+            &mut self.work.near_midline,
+        );
+        self.stats.midline_pairs += tagged as u64;
+        let spent = t.elapsed().as_secs_f64();
+        self.stats.ghost_seconds += spent;
+        self.stats.rhs_seconds += spent;
+    }
+
+    /// One right-hand-side evaluation at the current (stage) state: the executors of the
+    /// pipeline's schedule in order (`Pipeline::schedule`, the list `--explain` prints).
+    /// `last_of_step` asks for the solids' loads even where no free DOF needs them (outputs).
+    pub(super) fn rhs<M: Metric>(
+        &mut self,
+        metric: &M,
+        first_of_step: bool,
+        last_of_step: bool,
+    ) -> u64 {
+        let mut pairs = 0;
+        let mut renormalised = false;
+        for k in 0..self.schedule.stage.len() {
+            match self.schedule.stage[k] {
+                Executor::SolidPlacement => self.sync_combined(),
+                Executor::NeighbourSearch => self.ensure_list(metric),
+                Executor::MidlineTags => self.tag_midlines(metric),
+                Executor::EquationOfState => self.equation_of_state(),
+                Executor::GhostPressure => self.ghost_pressure(metric),
+                Executor::Renormalisation => {
+                    pairs += self.renormalisation(metric);
+                    renormalised = true;
+                }
+                Executor::GhostDensityExtension => self.ghost_density_extension(metric),
+                Executor::FreeSurfaceDetection if first_of_step => self.free_surface(metric),
+                Executor::Rates => pairs += self.rates(metric, renormalised),
+                Executor::BodyLoads => self.solid_loads(metric, last_of_step),
+                _ => {}
+            }
+        }
+        self.stats.rhs_evaluations += 1;
+        self.stats.rhs_pairs += pairs;
+        pairs
+    }
+
+    /// The `equation_of_state` pass (spec §2): p_i and V_i of the fluid.
+    pub(super) fn equation_of_state(&mut self) {
+        let t = Instant::now();
+        let p = &self.particles;
+        let nf = p.len();
+        eos::pressures_and_volumes(
+            &self.config.fluid,
+            &p.rho,
+            &p.mass,
+            &mut self.work.pressure[..nf],
+            &mut self.work.volume[..nf],
+        );
+        let spent = t.elapsed().as_secs_f64();
+        self.stats.eos_seconds += spent;
+        self.stats.rhs_seconds += spent;
+    }
+
+    /// The ghost pressure at the fluid's body-force floor (2 p_b with a free surface).
+    pub(super) fn ghost_floor(&self) -> Real {
+        if self.config.pipeline.free_surface {
+            2.0 * self.config.fluid.background_pressure
+        } else {
+            Real::NEG_INFINITY
+        }
+    }
+
+    /// The `ghost_pressure` pass (spec §7): p_j, ρ_j, V_j, m_j and u_j^visc of every ghost.
+    pub(super) fn ghost_pressure<M: Metric>(&mut self, metric: &M) {
+        let t = Instant::now();
+        let Self {
+            config,
+            kernel,
+            particles: p,
+            list,
+            work,
+            stats,
+            boundary,
+            ..
+        } = self;
+        let Some(b) = boundary.as_mut() else {
+            return;
+        };
+        let fluid = &config.fluid;
+        let nf = p.len();
+        let body_force = config
+            .pipeline
+            .terms
+            .body_force
+            .unwrap_or_else(Vector::zeros);
+        let (pf, pg) = work.pressure.split_at_mut(nf);
+        let (_, vg) = work.volume.split_at_mut(nf);
+        let (_, mg) = work.all_mass.split_at_mut(nf);
+        let (_, rg) = work.all_rho.split_at_mut(nf);
+        let (_, ghost_pairs) = ghost_pressure(
+            fluid,
+            kernel,
+            metric,
+            list,
+            body_force,
+            if config.pipeline.free_surface {
+                fluid.background_pressure
+            } else {
+                Real::NEG_INFINITY
+            },
+            GhostInputs {
+                pos: &work.all_pos,
+                vel: &work.all_vel,
+                rho: &p.rho,
+                pressure: pf,
+                acc: &b.acc,
+                ghost_volume: &b.volume,
+                no_slip: &b.no_slip,
+                mirror: &b.mirror,
+                body_force,
+                n_fluid: nf,
+            },
+            GhostValues {
+                pressure: pg,
+                rho: rg,
+                volume: vg,
+                mass: mg,
+                visc_vel: &mut b.visc_vel,
+                active: &mut b.active,
+            },
+        );
+        stats.ghost_pairs += ghost_pairs;
+        stats.fluid_ghost_pairs += ghost_pairs;
+        let spent = t.elapsed().as_secs_f64();
+        stats.ghost_seconds += spent;
+        stats.rhs_seconds += spent;
+    }
+
+    /// The `renormalisation` pass (spec §3, §6): L_i, ⟨∇ρ⟩ᴸ_i, λ_i, ν_i, and this stage's pairs
+    /// within the support for the rates loop. Returns the pairs visited.
+    pub(super) fn renormalisation<M: Metric>(&mut self, metric: &M) -> u64 {
+        let t = Instant::now();
+        let nf = self.particles.len();
+        let Self {
+            kernel,
+            particles: p,
+            list,
+            work,
+            stats,
+            boundary,
+            ..
+        } = self;
+        let (pos, rho): (&[Vector], &[Real]) = if boundary.is_some() {
+            (&work.all_pos, &work.all_rho)
+        } else {
+            (&p.pos, &p.rho)
+        };
+        let pairs = renormalise_first(
+            nf,
+            kernel,
+            metric,
+            list,
+            pos,
+            rho,
+            &work.volume,
+            &mut work.renorm,
+            Some(&mut work.support),
+        );
+        let spent = t.elapsed().as_secs_f64();
+        stats.renormalisation_seconds += spent;
+        stats.rhs_seconds += spent;
+        pairs
+    }
+
+    /// The `ghost_density_extension` pass: ρ^δ_j and ⟨∇ρ⟩^δ_j of every ghost for the δ-term.
+    pub(super) fn ghost_density_extension<M: Metric>(&mut self, metric: &M) {
+        let t = Instant::now();
+        let nf = self.particles.len();
+        let Self {
+            config,
+            kernel,
+            list,
+            work,
+            stats,
+            boundary,
+            ..
+        } = self;
+        if boundary.is_none() {
+            return;
+        }
+        stats.ghost_pairs += ghost_density_extension(
+            &config.fluid,
+            kernel,
+            metric,
+            list,
+            &work.all_pos,
+            &work.all_rho,
+            &work.renorm.grad_rho,
+            nf,
+            &mut work.ghost_delta_rho,
+            &mut work.ghost_delta_grad,
+        );
+        let spent = t.elapsed().as_secs_f64();
+        stats.ghost_seconds += spent;
+        stats.rhs_seconds += spent;
+    }
+
+    /// The `free_surface_detection` pass (spec §6), at the first right-hand side of a step; λ and
+    /// ν are kept for the end-of-step shifting.
+    pub(super) fn free_surface<M: Metric>(&mut self, metric: &M) {
+        let t = Instant::now();
+        let nf = self.particles.len();
+        let Self {
+            kernel,
+            particles: p,
+            list,
+            work,
+            stats,
+            boundary,
+            ..
+        } = self;
+        let pos: &[Vector] = if boundary.is_some() {
+            &work.all_pos
+        } else {
+            &p.pos
+        };
+        let n = free_surface::detect(
+            kernel,
+            metric,
+            list,
+            free_surface::SurfaceInputs {
+                pos,
+                volume: &work.volume,
+                lambda: &work.renorm.lambda,
+                nu: &work.renorm.normal,
+                l: &work.renorm.l,
+            },
+            free_surface::SurfaceOutputs {
+                surface: &mut work.surface,
+                class: &mut work.class,
+                normal: &mut work.surface_normal,
+                n_fluid: nf,
+            },
+        );
+        stats.surface_particles = n as u64;
+        work.surface_lambda.copy_from_slice(&work.renorm.lambda);
+        let spent = t.elapsed().as_secs_f64();
+        stats.free_surface_seconds += spent;
+        stats.rhs_seconds += spent;
+    }
+
+    /// The fused `continuity` … `body_force` loop (spec §3–4): Du_i/Dt and Dρ_i/Dt. With
+    /// `renormalised`, it reads this stage's pairs within the support from that pass. Returns the
+    /// pairs visited.
+    pub(super) fn rates<M: Metric>(&mut self, metric: &M, renormalised: bool) -> u64 {
+        let t = Instant::now();
+        let ghost_floor = self.ghost_floor();
+        let Self {
+            config,
+            kernel,
+            particles: p,
+            list,
+            work,
+            stats,
+            boundary,
+            ..
+        } = self;
+        let pipe = &config.pipeline;
+        let (pos, vel, rho): (&[Vector], &[Vector], &[Real]) = if boundary.is_some() {
+            (&work.all_pos, &work.all_vel, &work.all_rho)
+        } else {
+            (&p.pos, &p.vel, &p.rho)
+        };
+        let (ghost_visc_vel, ghost_no_slip, ghost_acc, ghost_mirror): (
+            &[Vector],
+            &[bool],
+            &[Vector],
+            &[bool],
+        ) = match boundary.as_ref() {
+            Some(b) => (&b.visc_vel, &b.no_slip, &b.acc, &b.mirror),
+            None => (&[], &[], &[], &[]),
+        };
+        let input = RateInputs {
+            pos,
+            vel,
+            rho,
+            volume: &work.volume,
+            pressure: &work.pressure,
+            grad_rho: &work.renorm.grad_rho,
+            surface_class: &work.class,
+            ghost_visc_vel,
+            ghost_no_slip,
+            ghost_acc,
+            ghost_mirror,
+            ghost_delta_rho: &work.ghost_delta_rho,
+            ghost_delta_grad: &work.ghost_delta_grad,
+            ghost_pair_floor: ghost_floor,
+            support: renormalised.then_some(&work.support),
+        };
+        let rate_pairs = fluid_rates(
+            &config.fluid,
+            kernel,
+            &pipe.terms,
+            metric,
+            list,
+            input,
+            &mut p.acc,
+            &mut p.drho,
+        );
+        stats.rates_pairs += rate_pairs;
+        let spent = t.elapsed().as_secs_f64();
+        stats.rates_seconds += spent;
+        stats.rhs_seconds += spent;
+        rate_pairs
+    }
+
+    /// The `body_forces` and `rigid_body_dynamics` passes (spec §8–9): every stage with a free
+    /// DOF, else at the step's last stage (outputs).
+    pub(super) fn solid_loads<M: Metric>(&mut self, metric: &M, last_of_step: bool) {
+        let t = Instant::now();
+        let ghost_floor = self.ghost_floor();
+        let Self {
+            config,
+            kernel,
+            particles: p,
+            list,
+            work,
+            stats,
+            boundary,
+            ..
+        } = self;
+        let Some(b) = boundary.as_mut() else {
+            return;
+        };
+        if b.free || last_of_step {
+            let nf = p.len();
+            let body_force = config
+                .pipeline
+                .terms
+                .body_force
+                .unwrap_or_else(Vector::zeros);
+            let inputs = GhostInputs {
+                pos: &work.all_pos,
+                vel: &work.all_vel,
+                rho: &p.rho,
+                pressure: &work.pressure,
+                acc: &b.acc,
+                ghost_volume: &b.volume,
+                no_slip: &b.no_slip,
+                mirror: &b.mirror,
+                body_force,
+                n_fluid: nf,
+            };
+            let visc = config.pipeline.terms.viscosity;
+            let ghost_pairs = ghost_loads(
+                &config.fluid,
+                kernel,
+                metric,
+                list,
+                visc,
+                ghost_floor,
+                inputs,
+                &work.volume,
+                &b.visc_vel,
+                &mut b.loads,
+            );
+            // The stand-ins' share (sph::visibility), into the same loads.
+            let stand_in_pairs = if b.midlines.is_empty() {
+                0
+            } else {
+                stand_in_loads(
+                    &config.fluid,
+                    kernel,
+                    metric,
+                    list,
+                    visc,
+                    ghost_floor,
+                    inputs,
+                    &work.volume,
+                    &b.visc_vel,
+                    &mut b.loads,
+                )
+            };
+            b.sum_loads();
+            b.accelerate(body_force);
+            stats.ghost_pairs += ghost_pairs + stand_in_pairs;
+        }
+        let spent = t.elapsed().as_secs_f64();
+        stats.ghost_seconds += spent;
+        stats.rhs_seconds += spent;
+    }
+
+    pub(super) fn shift<M: Metric>(&mut self, metric: &M, dt: Real) {
+        self.sync_combined();
+        self.ensure_list(metric);
+        let t = Instant::now();
+        let Self {
+            config,
+            kernel,
+            particles: p,
+            list,
+            work,
+            stats,
+            boundary,
+            ..
+        } = self;
+        let Some(mut params) = config.pipeline.shifting else {
+            return;
+        };
+        if params.use_max_speed {
+            params.u_max = crate::math::max_norm(&p.vel);
+        }
+        let surface = config.pipeline.free_surface.then_some(SurfaceInputs {
+            lambda: &work.surface_lambda,
+            normal: &work.surface_normal,
+            class: &work.class,
+        });
+        let (pos, rho, mass): (&[Vector], &[Real], &[Real]) = if boundary.is_some() {
+            (&work.all_pos, &work.all_rho, &work.all_mass)
+        } else {
+            (&p.pos, &p.rho, &p.mass)
+        };
+        let (pairs, hits) = shift_displacements(
+            kernel,
+            &params,
+            dt,
+            config.fluid.dx,
+            metric,
+            list,
+            pos,
+            rho,
+            mass,
+            surface,
+            &mut work.shift,
+        );
+        stats.shift_pairs += pairs;
+        stats.shift_limit_hits += hits;
+        stats.shifts += p.len() as u64;
+        let m = *metric;
+        p.pos
+            .par_iter_mut()
+            .zip(work.shift.par_iter())
+            .with_min_len(4096)
+            .for_each(|(x, d)| *x = m.wrap(*x + d));
+        stats.shift_seconds += t.elapsed().as_secs_f64();
+    }
+}
+
+/// The `volume_constraint` pass (a choice, not the spec's; ARCHITECTURE "Walls and bodies"):
+/// ρ_i ← ρ_i · (Σ_j m_j/ρ_j)/A0, so that a confined fluid (solids, no free surface) keeps the
+/// volume A0 it started with. Masses are untouched, and the rescaling is uniform, so no pressure
+/// gradient changes. Without it the mean density of the lid-driven cavity drifted down by 0.17 %
+/// per lid time (with δ = 0.1; in proportion to δ), a uniform pressure shift that no force
+/// resists in a closed box: at Re 100 and resolution 50 it used up p_b = 2 by t ≈ 7, the
+/// pressure went negative and the particles clumped in the corners (density guard).
+pub(super) fn volume_constraint(p: &mut ParticleSet, target: Real) {
+    let factor = fluid_volume(p) / target;
+    p.rho
+        .par_iter_mut()
+        .with_min_len(4096)
+        .for_each(|r| *r *= factor);
+}
+
+/// The `relaxation_zone` pass: u ← u + (U∞ − u)(1 − e^{−Δt/τ}) w(x) for x0 ≤ x ≤ x1, with
+/// w = sin²(π (x − x0)/(x1 − x0)), so the stream is forced smoothly (no jump at the band's edges).
+pub(super) fn relax(p: &mut ParticleSet, z: &RelaxationZone, dt: Real, t: Real) {
+    let rate = 1.0 - (-dt / z.time).exp();
+    let target = z.target(t);
+    let width = z.x1 - z.x0;
+    p.vel
+        .par_iter_mut()
+        .zip(p.pos.par_iter())
+        .with_min_len(4096)
+        .for_each(|(u, x)| {
+            let s = (x.x - z.x0) / width;
+            if (0.0..=1.0).contains(&s) {
+                let w = (crate::math::PI * s).sin().powi(2);
+                *u += (target - *u) * (rate * w);
+            }
+        });
+}

@@ -1,0 +1,82 @@
+//! The solver's scratch buffers, sized once per particle count: the RK4 start and sum states,
+//! the pass buffers and the combined fluid-and-ghost arrays (so steady-state steps allocate nothing).
+
+use super::*;
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct StartState {
+    pub(super) pos: Vector,
+    pub(super) vel: Vector,
+    pub(super) rho: Real,
+    pub(super) acc: Vector,
+    pub(super) drho: Real,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct RkSum {
+    pub(super) pos: Vector,
+    pub(super) vel: Vector,
+    pub(super) rho: Real,
+}
+
+/// Scratch buffers, sized once per particle count.
+#[derive(Debug, Default, Clone)]
+pub(super) struct Workspace {
+    pub(super) pressure: Vec<Real>,
+    pub(super) volume: Vec<Real>,
+    pub(super) renorm: Renormalisation,
+    pub(super) surface: Vec<bool>,
+    pub(super) class: Vec<SurfaceClass>,
+    pub(super) surface_lambda: Vec<Real>,
+    pub(super) surface_normal: Vec<Vector>,
+    pub(super) shift: Vec<Vector>,
+    pub(super) flags_scratch: Vec<bool>,
+    pub(super) start: Vec<StartState>,
+    pub(super) sum: Vec<RkSum>,
+    pub(super) permute: PermuteScratch,
+    /// Fluid then ghosts (only with solids): positions, velocities, densities, masses.
+    pub(super) all_pos: Vec<Vector>,
+    pub(super) all_vel: Vec<Vector>,
+    pub(super) all_rho: Vec<Real>,
+    pub(super) all_mass: Vec<Real>,
+    /// Per ghost: ρ^δ_j and ⟨∇ρ⟩^δ_j of the δ-term across solids (with the gradient correction).
+    pub(super) ghost_delta_rho: Vec<Real>,
+    pub(super) ghost_delta_grad: Vec<Vector>,
+    /// Fluid particles within reach of a midline (`sph::visibility`).
+    pub(super) near_midline: Vec<u32>,
+    /// This stage's pairs within the support, from the renormalisation pass for the main pass.
+    pub(super) support: SupportPairs,
+}
+
+impl Workspace {
+    /// Sizes the buffers for `n` fluid particles followed by `ghosts` ghosts of mass `ghost_mass`
+    /// and density ρ0 (their entries of λ stay 1 and of the surface flags false: ghosts are
+    /// neighbours only).
+    pub(super) fn resize(
+        &mut self,
+        n: usize,
+        ghosts: usize,
+        free_surface: bool,
+        rho0: Real,
+        ghost_mass: Real,
+    ) {
+        let total = n + ghosts;
+        self.pressure.resize(total, 0.0);
+        self.volume.resize(total, 0.0);
+        self.renorm.resize(total, free_surface);
+        let fs = if free_surface { total } else { 0 };
+        self.surface.resize(fs, false);
+        self.class.resize(fs, SurfaceClass::Interior);
+        self.surface_lambda.resize(fs, 1.0);
+        self.surface_normal.resize(fs, Vector::zeros());
+        self.shift.resize(n, Vector::zeros());
+        self.start.resize(n, StartState::default());
+        self.sum.resize(n, RkSum::default());
+        let all = if ghosts > 0 { total } else { 0 };
+        self.all_pos.resize(all, Vector::zeros());
+        self.all_vel.resize(all, Vector::zeros());
+        self.all_rho.resize(all, rho0);
+        self.all_mass.resize(all, ghost_mass);
+        self.ghost_delta_rho.resize(ghosts, rho0);
+        self.ghost_delta_grad.resize(ghosts, Vector::zeros());
+    }
+}
