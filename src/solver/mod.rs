@@ -21,6 +21,8 @@ mod state;
 pub mod timestep;
 mod workspace;
 
+use std::time::Instant;
+
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -193,6 +195,16 @@ pub struct SolverStats {
     /// Tagged neighbour-list entries across a midline (`sph::visibility`; each pair twice, once per
     /// row, pairs in the skin included), summed over the evaluations.
     pub midline_pairs: u64,
+}
+
+impl SolverStats {
+    /// Adds the wall time since `start` to one pass's timer and to `rhs_seconds` (the pass runs
+    /// inside a right-hand side).
+    fn charge_rhs(&mut self, start: Instant, timer: impl FnOnce(&mut Self) -> &mut Real) {
+        let spent = start.elapsed().as_secs_f64();
+        *timer(self) += spent;
+        self.rhs_seconds += spent;
+    }
 }
 
 /// Everything a run needs to continue exactly from where it was: the particles (their rates

@@ -35,9 +35,7 @@ impl Solver {
         w.all_rho[..nf].copy_from_slice(&p.rho);
         w.all_mass[..nf].copy_from_slice(&p.mass);
         // Part of the right-hand side's cost, and of the solids' share of it.
-        let spent = t.elapsed().as_secs_f64();
-        self.stats.ghost_seconds += spent;
-        self.stats.rhs_seconds += spent;
+        self.stats.charge_rhs(t, |s| &mut s.ghost_seconds);
     }
 
     pub(super) fn ensure_list<M: Metric>(&mut self, metric: &M) {
@@ -80,9 +78,7 @@ impl Solver {
             &mut self.work.near_midline,
         );
         self.stats.midline_pairs += tagged as u64;
-        let spent = t.elapsed().as_secs_f64();
-        self.stats.ghost_seconds += spent;
-        self.stats.rhs_seconds += spent;
+        self.stats.charge_rhs(t, |s| &mut s.ghost_seconds);
     }
 
     /// One right-hand-side evaluation at the current (stage) state: the executors of the
@@ -131,9 +127,7 @@ impl Solver {
             &mut self.work.pressure[..nf],
             &mut self.work.volume[..nf],
         );
-        let spent = t.elapsed().as_secs_f64();
-        self.stats.eos_seconds += spent;
-        self.stats.rhs_seconds += spent;
+        self.stats.charge_rhs(t, |s| &mut s.eos_seconds);
     }
 
     /// The ghost pressure at the fluid's body-force floor (2 p_b with a free surface).
@@ -206,9 +200,7 @@ impl Solver {
         );
         stats.ghost_pairs += ghost_pairs;
         stats.fluid_ghost_pairs += ghost_pairs;
-        let spent = t.elapsed().as_secs_f64();
-        stats.ghost_seconds += spent;
-        stats.rhs_seconds += spent;
+        stats.charge_rhs(t, |s| &mut s.ghost_seconds);
     }
 
     /// The `renormalisation` pass (spec §3, §6): L_i, ⟨∇ρ⟩ᴸ_i, λ_i, ν_i, and this stage's pairs
@@ -241,9 +233,7 @@ impl Solver {
             &mut work.renorm,
             Some(&mut work.support),
         );
-        let spent = t.elapsed().as_secs_f64();
-        stats.renormalisation_seconds += spent;
-        stats.rhs_seconds += spent;
+        stats.charge_rhs(t, |s| &mut s.renormalisation_seconds);
         pairs
     }
 
@@ -275,9 +265,7 @@ impl Solver {
             &mut work.ghost_delta_rho,
             &mut work.ghost_delta_grad,
         );
-        let spent = t.elapsed().as_secs_f64();
-        stats.ghost_seconds += spent;
-        stats.rhs_seconds += spent;
+        stats.charge_rhs(t, |s| &mut s.ghost_seconds);
     }
 
     /// The `free_surface_detection` pass (spec §6), at the first right-hand side of a step; λ and
@@ -319,9 +307,7 @@ impl Solver {
         );
         stats.surface_particles = n as u64;
         work.surface_lambda.copy_from_slice(&work.renorm.lambda);
-        let spent = t.elapsed().as_secs_f64();
-        stats.free_surface_seconds += spent;
-        stats.rhs_seconds += spent;
+        stats.charge_rhs(t, |s| &mut s.free_surface_seconds);
     }
 
     /// The fused `continuity` … `body_force` loop (spec §3–4): Du_i/Dt and Dρ_i/Dt. With
@@ -383,9 +369,7 @@ impl Solver {
             &mut p.drho,
         );
         stats.rates_pairs += rate_pairs;
-        let spent = t.elapsed().as_secs_f64();
-        stats.rates_seconds += spent;
-        stats.rhs_seconds += spent;
+        stats.charge_rhs(t, |s| &mut s.rates_seconds);
         rate_pairs
     }
 
@@ -460,9 +444,7 @@ impl Solver {
             b.accelerate(body_force);
             stats.ghost_pairs += ghost_pairs + stand_in_pairs;
         }
-        let spent = t.elapsed().as_secs_f64();
-        stats.ghost_seconds += spent;
-        stats.rhs_seconds += spent;
+        stats.charge_rhs(t, |s| &mut s.ghost_seconds);
     }
 
     pub(super) fn shift<M: Metric>(&mut self, metric: &M, dt: Real) {
