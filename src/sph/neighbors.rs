@@ -598,9 +598,10 @@ impl NeighbourList {
         let r2 = radius * radius;
         loop {
             let stride = self.stride;
-            self.counts.clear();
+            // Every count and every slot below a count is written by the loop, and nothing reads
+            // past a count: no serial zero-fill of the n × stride slots at each build (it was a
+            // visible serial share of a build on two threads).
             self.counts.resize(n, 0);
-            self.indices.clear();
             self.indices.resize(n * stride, 0);
             let grid = self.grid;
             let cell_start = &self.cell_start;
