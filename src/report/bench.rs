@@ -3,6 +3,7 @@
 //! stepped for a fixed wall time on a one-thread and on a two-thread pool; the heap a solver holds
 //! is measured by the caller's allocator (the binary installs a counting one).
 
+use std::collections::BTreeMap;
 use std::time::Instant;
 
 use serde::Serialize;
@@ -43,57 +44,23 @@ pub struct ThreadRun {
     pub rhs_pairs_per_second_per_core: Real,
     /// Wall seconds per unit of simulated time.
     pub wall_per_simulated_time: Real,
-    /// Where the segment's wall time went, as fractions of it (the solver's own timers).
-    pub time_split: TimeSplit,
+    /// Where the segment's wall time went, as fractions of it per pass group (the solver's own
+    /// timers, [`SolverStats::pass_seconds`], and `rest`).
+    pub time_split: BTreeMap<String, Real>,
 }
 
-/// Fractions of a segment's wall time per pass (`SolverStats` timers; `other` is the rest: the
-/// integrator's updates, guards, reordering).
-#[derive(Debug, Clone, Copy, Default, Serialize)]
-pub struct TimeSplit {
-    /// Continuity and momentum (the main pass).
-    pub rates: Real,
-    /// Renormalisation (L_i, ⟨∇ρ⟩ᴸ, λ).
-    pub renormalisation: Real,
-    /// Free-surface detection.
-    pub free_surface: Real,
-    /// Solid passes: ghost kinematics, ghost pressure, density extension, loads.
-    pub solids: Real,
-    /// Equation of state.
-    pub equation_of_state: Real,
-    /// Particle shifting.
-    pub shifting: Real,
-    /// Neighbour-list builds.
-    pub neighbour_search: Real,
-    /// Everything else.
-    pub other: Real,
-}
-
-impl TimeSplit {
-    fn between(s0: &SolverStats, s1: &SolverStats, wall: Real) -> Self {
-        let w = wall.max(1e-12);
-        let d = |a: Real, b: Real| (b - a) / w;
-        let mut t = TimeSplit {
-            rates: d(s0.rates_seconds, s1.rates_seconds),
-            renormalisation: d(s0.renormalisation_seconds, s1.renormalisation_seconds),
-            free_surface: d(s0.free_surface_seconds, s1.free_surface_seconds),
-            solids: d(s0.ghost_seconds, s1.ghost_seconds),
-            equation_of_state: d(s0.eos_seconds, s1.eos_seconds),
-            shifting: d(s0.shift_seconds, s1.shift_seconds),
-            neighbour_search: d(s0.neighbour_seconds, s1.neighbour_seconds),
-            other: 0.0,
-        };
-        t.other = (1.0
-            - t.rates
-            - t.renormalisation
-            - t.free_surface
-            - t.solids
-            - t.equation_of_state
-            - t.shifting
-            - t.neighbour_search)
-            .max(0.0);
-        t
+/// Fractions of a segment's wall time per pass group (the names of
+/// [`SolverStats::pass_seconds`], and `rest`: the integrator's updates, guards, reordering).
+fn time_split(s0: &SolverStats, s1: &SolverStats, wall: Real) -> BTreeMap<String, Real> {
+    let w = wall.max(1e-12);
+    let mut out = BTreeMap::new();
+    let mut measured = 0.0;
+    for ((name, a), (_, b)) in s0.pass_seconds().into_iter().zip(s1.pass_seconds()) {
+        measured += b - a;
+        out.insert(name.to_string(), (b - a) / w);
     }
+    out.insert("rest".to_string(), (1.0 - measured / w).max(0.0));
+    out
 }
 
 /// The result of one scene.
@@ -178,7 +145,7 @@ fn segment(
             / (s1.rhs_seconds - s0.rhs_seconds).max(1e-12)
             / t,
         wall_per_simulated_time: wall / (s.time() - t0).max(Real::MIN_POSITIVE),
-        time_split: TimeSplit::between(&s0, &s1, wall),
+        time_split: time_split(&s0, &s1, wall),
     })
 }
 
@@ -286,29 +253,33 @@ pub fn markdown(results: &[SceneBench]) -> String {
                 .map_or("–".to_string(), |[a, b]| format!("{a:.1} / {b:.1}"))
         ));
     }
-    s.push_str(
-        "\nWhere a step's time goes (fractions of the wall time, 1 thread / 2 threads):\n\n| scene | rates | renormalisation | free surface | solids | equation of state | shifting | neighbour search | other |\n|---|---|---|---|---|---|---|---|---|\n",
-    );
+    const GROUPS: [&str; 8] = [
+        "rates",
+        "renormalisation",
+        "free_surface_detection",
+        "solids",
+        "equation_of_state",
+        "particle_shifting",
+        "neighbour_search",
+        "rest",
+    ];
+    s.push_str("\nWhere a step's time goes (fractions of the wall time, 1 thread / 2 threads):\n\n| scene |");
+    for g in GROUPS {
+        s.push_str(&format!(" {} |", g.replace('_', " ")));
+    }
+    s.push_str(&format!("\n|---|{}\n", "---|".repeat(GROUPS.len())));
     for r in results {
-        let one = r.runs.first().map(|x| x.time_split);
-        let two = r.runs.get(1).map(|x| x.time_split);
-        let f = |g: fn(&TimeSplit) -> Real| match (one, two) {
-            (Some(a), Some(b)) => format!("{:.3} / {:.3}", g(&a), g(&b)),
-            (Some(a), None) => format!("{:.3}", g(&a)),
-            _ => "–".to_string(),
-        };
-        s.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
-            r.scene,
-            f(|t| t.rates),
-            f(|t| t.renormalisation),
-            f(|t| t.free_surface),
-            f(|t| t.solids),
-            f(|t| t.equation_of_state),
-            f(|t| t.shifting),
-            f(|t| t.neighbour_search),
-            f(|t| t.other),
-        ));
+        s.push_str(&format!("| {} |", r.scene));
+        for g in GROUPS {
+            let at = |k: usize| r.runs.get(k).and_then(|x| x.time_split.get(g)).copied();
+            let cell = match (at(0), at(1)) {
+                (Some(a), Some(b)) => format!(" {a:.3} / {b:.3} |"),
+                (Some(a), None) => format!(" {a:.3} |"),
+                _ => " – |".to_string(),
+            };
+            s.push_str(&cell);
+        }
+        s.push('\n');
     }
     s
 }

@@ -260,20 +260,13 @@ fn ghost_pair_fraction(s: &crate::solver::SolverStats) -> Real {
 
 /// The split of the run's wall time per pass group (see [`ValidationReport::pass_seconds`]).
 fn pass_seconds(s: &crate::solver::SolverStats, wall: Real) -> BTreeMap<String, Real> {
-    let measured = s.rhs_seconds + s.neighbour_seconds + s.shift_seconds;
-    [
-        ("neighbour_search", s.neighbour_seconds),
-        ("equation_of_state", s.eos_seconds),
-        ("solids", s.ghost_seconds),
-        ("renormalisation", s.renormalisation_seconds),
-        ("free_surface_detection", s.free_surface_seconds),
-        ("rates", s.rates_seconds),
-        ("particle_shifting", s.shift_seconds),
-        ("rest", (wall - measured).max(0.0)),
-    ]
-    .into_iter()
-    .map(|(k, v)| (k.to_string(), v))
-    .collect()
+    let groups = s.pass_seconds();
+    let measured: Real = groups.iter().map(|(_, v)| v).sum();
+    groups
+        .into_iter()
+        .chain([("rest", (wall - measured).max(0.0))])
+        .map(|(k, v)| (k.to_string(), v))
+        .collect()
 }
 
 /// Taylor–Green at time t: speed, L1 velocity and kinetic-energy errors against the exact decay.

@@ -198,6 +198,23 @@ pub struct SolverStats {
 }
 
 impl SolverStats {
+    /// Wall seconds per pass group, in step order: `neighbour_search`, `equation_of_state`,
+    /// `solids` (ghost kinematics and combined arrays, ghost pressure, density extension, loads
+    /// and dynamics), `renormalisation`, `free_surface_detection`, `rates` (continuity and
+    /// momentum), `particle_shifting`. What a run spends besides these is the integrator's
+    /// updates, the guards and the reordering.
+    pub fn pass_seconds(&self) -> [(&'static str, Real); 7] {
+        [
+            ("neighbour_search", self.neighbour_seconds),
+            ("equation_of_state", self.eos_seconds),
+            ("solids", self.ghost_seconds),
+            ("renormalisation", self.renormalisation_seconds),
+            ("free_surface_detection", self.free_surface_seconds),
+            ("rates", self.rates_seconds),
+            ("particle_shifting", self.shift_seconds),
+        ]
+    }
+
     /// Adds the wall time since `start` to one pass's timer and to `rhs_seconds` (the pass runs
     /// inside a right-hand side).
     fn charge_rhs(&mut self, start: Instant, timer: impl FnOnce(&mut Self) -> &mut Real) {
