@@ -147,6 +147,25 @@ fn insertion_sort(v: &mut [u32]) {
     }
 }
 
+/// The entries of `row` (a part of some particle's row, at `ri`) closer than √`radius2`, as
+/// (j, r_ji = r_j − r_i, |r_ji|²): [`NeighbourList::within`] over a slice of a row, for loops
+/// that split a row (the rates loop's fluid and ghost parts).
+#[inline(always)]
+pub fn within_row<'a, M: Metric>(
+    row: &'a [u32],
+    ri: Vector,
+    pos: &'a [Vector],
+    metric: &'a M,
+    radius2: Real,
+) -> impl Iterator<Item = (usize, Vector, Real)> + 'a {
+    row.iter().filter_map(move |&j| {
+        let j = j as usize;
+        let r_ji = metric.delta(pos[j], ri);
+        let r2 = r_ji.norm_squared();
+        (r2 < radius2).then_some((j, r_ji, r2))
+    })
+}
+
 /// The most neighbours one particle may have (about 9 times the ~60 of a uniform distribution at
 /// h = 2Δx with the skin). Beyond it the list is cut short and [`NeighbourList::overflow`] says so.
 pub const MAX_NEIGHBOURS: usize = 512;
@@ -491,13 +510,7 @@ impl NeighbourList {
         metric: &'a M,
         radius2: Real,
     ) -> impl Iterator<Item = (usize, Vector, Real)> + 'a {
-        let ri = pos[i];
-        self.of(i).iter().filter_map(move |&j| {
-            let j = j as usize;
-            let r_ji = metric.delta(pos[j], ri);
-            let r2 = r_ji.norm_squared();
-            (r2 < radius2).then_some((j, r_ji, r2))
-        })
+        within_row(self.of(i), pos[i], pos, metric, radius2)
     }
 
     /// Number of stored (i, j) entries.

@@ -8,7 +8,7 @@ use super::continuity::{diffusion_term, divergence_term, psi};
 use super::free_surface::SurfaceClass;
 use super::kernel::WendlandC2;
 use super::momentum::{pressure_pair, viscous_pi, VISCOUS_EPS, VISCOUS_K};
-use super::neighbors::{Metric, NeighbourList};
+use super::neighbors::{within_row, Metric, NeighbourList};
 use super::support_pairs::SupportPairs;
 use super::visibility::{stand_in, StandInPair};
 use super::FluidParams;
@@ -309,26 +309,16 @@ fn rates_with<M: Metric, const DELTA: u8, const VISC: bool>(
                         sums.visc += t.visc;
                     }
                 } else {
-                    for &j in fluid_row {
-                        let j = j as usize;
-                        let r_ji = metric.delta(pos[j], ri);
-                        let r2 = r_ji.norm_squared();
-                        if r2 < support2 {
-                            pairs += 1;
-                            let f = kernel.neg_derivative_over_r(r2.sqrt());
-                            fluid_pair(&mut sums, j, r_ji, r2, f);
-                        }
-                    }
-                }
-                for &j in ghost_row {
-                    let j = j as usize;
-                    let r_ji = metric.delta(pos[j], ri);
-                    let r2 = r_ji.norm_squared();
-                    if r2 < support2 {
+                    for (j, r_ji, r2) in within_row(fluid_row, ri, pos, metric, support2) {
                         pairs += 1;
                         let f = kernel.neg_derivative_over_r(r2.sqrt());
-                        ghost_pair(&mut sums, j, r_ji, r2, f);
+                        fluid_pair(&mut sums, j, r_ji, r2, f);
                     }
+                }
+                for (j, r_ji, r2) in within_row(ghost_row, ri, pos, metric, support2) {
+                    pairs += 1;
+                    let f = kernel.neg_derivative_over_r(r2.sqrt());
+                    ghost_pair(&mut sums, j, r_ji, r2, f);
                 }
             }
             let inv_rho = 1.0 / rho_i;
