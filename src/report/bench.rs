@@ -115,18 +115,31 @@ fn build(scene: &Scene) -> Result<Solver, BenchError> {
     Ok(s)
 }
 
-/// Steps `s` for at least `seconds` of wall time (and 3 steps) on the current pool of `threads`.
+/// How long a timed segment runs.
+#[derive(Debug, Clone, Copy)]
+enum Length {
+    /// At least this many wall seconds (and 3 steps).
+    Seconds(Real),
+    /// Exactly this many steps.
+    Steps(u64),
+}
+
+/// Steps `s` for `length` on the current pool of `threads`.
 fn segment(
     s: &mut Solver,
     threads: usize,
     particles: usize,
-    seconds: Real,
+    length: Length,
 ) -> Result<ThreadRun, BenchError> {
     let s0: SolverStats = *s.stats();
     let t0 = s.time();
     let start = Instant::now();
     let mut steps = 0u64;
-    while start.elapsed().as_secs_f64() < seconds || steps < 3 {
+    let more = |steps: u64| match length {
+        Length::Seconds(seconds) => start.elapsed().as_secs_f64() < seconds || steps < 3,
+        Length::Steps(n) => steps < n,
+    };
+    while more(steps) {
         s.step()?;
         steps += 1;
     }
@@ -168,7 +181,11 @@ pub fn bench_scene(
     drop(solver);
     // One solver per pool; the timed segments alternate between the pools, and each pool's best
     // segment counts: on a shared VM a neighbour's load then hits both thread counts alike, and
-    // the best segment estimates what the machine does when it is free.
+    // the best segment estimates what the machine does when it is free. The 1-thread segment runs
+    // for `seconds`; the 2-thread one then takes the same number of steps, so the two pools time
+    // the same steps from the same state (results do not depend on the thread count), and a scene
+    // whose steps get dearer as it evolves (the dam break rebuilds its list more often as the
+    // front speeds up) does not bias the speed-up.
     let threads = [1usize, 2];
     let mut pools = Vec::new();
     let mut solvers = Vec::new();
@@ -182,9 +199,11 @@ pub fn bench_scene(
     }
     let mut best: Vec<Option<ThreadRun>> = vec![None; threads.len()];
     for _ in 0..repeats.max(1) {
+        let mut length = Length::Seconds(seconds);
         for (k, &t) in threads.iter().enumerate() {
             let solver = &mut solvers[k];
-            let seg = pools[k].install(|| segment(solver, t, particles, seconds))?;
+            let seg = pools[k].install(|| segment(solver, t, particles, length))?;
+            length = Length::Steps(seg.steps);
             if best[k]
                 .as_ref()
                 .is_none_or(|b| seg.particle_steps_per_second > b.particle_steps_per_second)

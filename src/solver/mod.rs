@@ -37,7 +37,8 @@ use crate::body::{BodyLoads, BodyState, SolidSetup, UndulationInput};
 use crate::sph::ghosts::{
     ghost_density_extension, ghost_loads, ghost_pressure, GhostInputs, GhostValues,
 };
-use crate::sph::renormalisation::renormalise_first;
+use crate::sph::lanes::{pack_records, Record};
+use crate::sph::renormalisation::{pack_geometry, renormalise_first};
 use crate::sph::support_pairs::SupportPairs;
 
 use crate::math::{Real, Vector};
@@ -50,7 +51,7 @@ use crate::sph::neighbors::{
 use crate::sph::particles::{ParticleSet, PermuteScratch};
 use crate::sph::rates::{fluid_rates, RateInputs};
 use crate::sph::renormalisation::Renormalisation;
-use crate::sph::shifting::{shift_displacements, SurfaceInputs};
+use crate::sph::shifting::{pack_shifting_fields, shift_displacements, SurfaceInputs};
 use crate::sph::visibility::{stand_in_loads, tag_across_midlines};
 use crate::sph::{eos, FluidParams};
 use passes::{relax, volume_constraint};

@@ -222,16 +222,15 @@ impl Solver {
         } else {
             (&p.pos, &p.rho)
         };
+        pack_geometry(&mut work.geometry, pos, &work.volume, rho);
         let pairs = renormalise_first(
             nf,
             kernel,
             metric,
             list,
-            pos,
-            rho,
-            &work.volume,
+            &work.geometry,
             &mut work.renorm,
-            Some(&mut work.support),
+            &mut work.support,
         );
         stats.charge_rhs(t, |s| &mut s.renormalisation_seconds);
         pairs
@@ -341,6 +340,12 @@ impl Solver {
             Some(b) => (&b.visc_vel, &b.no_slip, &b.acc, &b.mirror),
             None => (&[], &[], &[], &[]),
         };
+        if renormalised {
+            let pressure = &work.pressure;
+            pack_records(&mut work.motion, vel.len(), |k| {
+                [vel[k].x, vel[k].y, pressure[k], 0.0]
+            });
+        }
         let input = RateInputs {
             pos,
             vel,
@@ -357,6 +362,7 @@ impl Solver {
             ghost_delta_grad: &work.ghost_delta_grad,
             ghost_pair_floor: ghost_floor,
             support: renormalised.then_some(&work.support),
+            records: renormalised.then_some((&work.geometry[..], &work.motion[..])),
         };
         let rate_pairs = fluid_rates(
             &config.fluid,
@@ -477,6 +483,8 @@ impl Solver {
         } else {
             (&p.pos, &p.rho, &p.mass)
         };
+        // The stage loops' records are spent: the shifting law weights by mass.
+        pack_shifting_fields(&mut work.geometry, pos, mass, rho);
         let (pairs, hits) = shift_displacements(
             kernel,
             &params,
@@ -484,11 +492,12 @@ impl Solver {
             config.fluid.dx,
             metric,
             list,
-            pos,
-            rho,
-            mass,
+            &work.geometry,
             surface,
             &mut work.shift,
+            // The last stage's pairs within the support are spent: the shifting pass compacts
+            // its own pairs (at the end positions) there.
+            &mut work.support,
         );
         stats.shift_pairs += pairs;
         stats.shift_limit_hits += hits;

@@ -45,6 +45,11 @@ pub(super) struct Workspace {
     pub(super) near_midline: Vec<u32>,
     /// This stage's pairs within the support, from the renormalisation pass for the main pass.
     pub(super) support: SupportPairs,
+    /// Per particle (fluid and ghosts), this stage's (x, y, V, ρ), packed for the pair loops
+    /// (at the end of a step, (x, y, m, ρ) for the shifting pass).
+    pub(super) geometry: Vec<Record>,
+    /// Per particle, this stage's (u_x, u_y, p, 0), packed for the main pass.
+    pub(super) motion: Vec<Record>,
 }
 
 impl Workspace {

@@ -145,9 +145,13 @@ pub fn detect<M: Metric>(
                 *c = SurfaceClass::Surface;
                 return 1usize;
             }
-            let near = list
-                .within(i, pos, metric, support2)
-                .any(|(j, _, _)| surface_ro[j]);
+            // The flag first: most neighbours are not free surface, and only those that are
+            // need the distance.
+            let ri = pos[i];
+            let near = list.of(i).iter().any(|&j| {
+                let j = j as usize;
+                surface_ro[j] && metric.delta(pos[j], ri).norm_squared() < support2
+            });
             *c = if near {
                 SurfaceClass::NearSurface
             } else {

@@ -2,6 +2,7 @@
 //!
 //! W(q) = 7/(4πh²) (1 − q/2)⁴ (2q + 1), q = r/h ∈ [0, 2], support radius 2h, h = 2Δx.
 
+use super::lanes::{keep, less, Lanes};
 use crate::math::{Real, Vector, PI};
 
 /// The Wendland C2 kernel with its smoothing length and the constants the pair loops need.
@@ -69,6 +70,26 @@ impl WendlandC2 {
         }
         let t = 1.0 - 0.5 * q;
         -self.grad_factor * t * t * t
+    }
+
+    /// [`Self::value`] for four distances at once (the same operations lane by lane).
+    #[inline(always)]
+    pub fn value_lanes(&self, r: Lanes) -> Lanes {
+        let q = r * Lanes::splat(self.inv_h);
+        let t = Lanes::ONE - Lanes::splat(0.5) * q;
+        let t2 = t * t;
+        let w = Lanes::splat(self.alpha) * t2 * t2 * (Lanes::splat(2.0) * q + Lanes::ONE);
+        keep(less(q, Lanes::splat(2.0)), w)
+    }
+
+    /// [`Self::neg_derivative_over_r`] for four distances at once (the same operations lane by
+    /// lane, so each lane equals the scalar value).
+    #[inline(always)]
+    pub fn neg_derivative_over_r_lanes(&self, r: Lanes) -> Lanes {
+        let q = r * Lanes::splat(self.inv_h);
+        let t = Lanes::ONE - Lanes::splat(0.5) * q;
+        let f = Lanes::splat(-self.grad_factor) * t * t * t;
+        keep(less(q, Lanes::splat(2.0)), f)
     }
 
     /// ∇_i W_ij = W'(r) r_ij / r for r_ij = r_i − r_j (it points from i towards j).

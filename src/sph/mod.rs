@@ -21,6 +21,7 @@ pub mod eos;
 pub mod free_surface;
 pub mod ghosts;
 pub mod kernel;
+pub mod lanes;
 pub mod momentum;
 pub mod neighbors;
 pub mod particles;

@@ -10,6 +10,7 @@
 
 use rayon::prelude::*;
 
+use super::lanes::{chunk_indices, gather_vector, greater, less, valid, LaneVector, Lanes, WIDTH};
 use crate::math::{Real, Vector};
 
 /// How the distance between two points is measured: plain or with periodic images.
@@ -18,6 +19,8 @@ pub trait Metric: Copy + Send + Sync {
     fn delta(&self, a: Vector, b: Vector) -> Vector;
     /// Brings a point back into the primary box on periodic axes; identity elsewhere.
     fn wrap(&self, p: Vector) -> Vector;
+    /// [`Self::delta`] for four pairs at once, lane by lane the same numbers.
+    fn delta_lanes(&self, a: LaneVector, b: LaneVector) -> LaneVector;
 }
 
 /// No periodic axis: distances are plain differences.
@@ -32,6 +35,10 @@ impl Metric for OpenMetric {
     #[inline(always)]
     fn wrap(&self, p: Vector) -> Vector {
         p
+    }
+    #[inline(always)]
+    fn delta_lanes(&self, a: LaneVector, b: LaneVector) -> LaneVector {
+        a - b
     }
 }
 
@@ -89,6 +96,23 @@ impl Metric for PeriodicMetric {
         }
         q
     }
+    #[inline(always)]
+    fn delta_lanes(&self, a: LaneVector, b: LaneVector) -> LaneVector {
+        let mut d = a - b;
+        // d − len where d > len/2, d + len where d < −len/2, as in `delta`.
+        let image = |d: Lanes, k: usize| {
+            let (half, len) = (Lanes::splat(self.half[k]), Lanes::splat(self.len[k]));
+            let low = less(d, -half).bitselect(d + len, d);
+            greater(d, half).bitselect(d - len, low)
+        };
+        if self.axes[0] {
+            d.x = image(d.x, 0);
+        }
+        if self.axes[1] {
+            d.y = image(d.y, 1);
+        }
+        d
+    }
 }
 
 /// The box the cells cover, and which of its axes are periodic.
@@ -131,20 +155,6 @@ pub enum NeighbourError {
         /// Axis index.
         axis: usize,
     },
-}
-
-/// Sorts a short, nearly sorted slice: the candidates arrive cell row by cell row, and the particles are
-/// kept in cell order, so only particles that changed cell since the last reordering are out of place.
-fn insertion_sort(v: &mut [u32]) {
-    for k in 1..v.len() {
-        let x = v[k];
-        let mut m = k;
-        while m > 0 && v[m - 1] > x {
-            v[m] = v[m - 1];
-            m -= 1;
-        }
-        v[m] = x;
-    }
 }
 
 /// The entries of `row` (a part of some particle's row, at `ri`) closer than √`radius2`, as
@@ -272,6 +282,86 @@ impl Grid {
             }
             m
         }
+    }
+}
+
+/// What one row of a build reads: the particles, the cells and the list radius.
+struct RowSearch<'a, M> {
+    pos: &'a [Vector],
+    metric: &'a M,
+    grid: Grid,
+    cell_start: &'a [u32],
+    cell_items: &'a [u32],
+    cell_of: &'a [u32],
+    stride: usize,
+    lanes_r2: Lanes,
+}
+
+impl<M: Metric> RowSearch<'_, M> {
+    /// Writes into `slots` the particles j ≠ i closer than the list radius (the first `stride`
+    /// of them, in index order), their number into `count`, and returns how many there were.
+    #[inline]
+    fn row(&self, i: usize, slots: &mut [u32], count: &mut u32) -> usize {
+        let Self {
+            pos,
+            metric,
+            grid,
+            cell_start,
+            cell_items,
+            cell_of,
+            stride,
+            lanes_r2,
+        } = *self;
+        let pi = pos[i];
+        let c = cell_of[i] as usize;
+        let cc = [c % grid.dims[0], c / grid.dims[0]];
+        let mut xs = [0usize; 3];
+        let mut ys = [0usize; 3];
+        let nx = grid.adjacent(cc[0], 0, &mut xs);
+        let ny = grid.adjacent(cc[1], 1, &mut ys);
+        let mut found = 0usize;
+        let lanes_i = LaneVector::splat(pi);
+        for &cy in &ys[..ny] {
+            for &cx in &xs[..nx] {
+                let cell = grid.index([cx, cy]);
+                let range = cell_start[cell] as usize..cell_start[cell + 1] as usize;
+                // Four candidates at a time (sph::lanes), kept in candidate order.
+                for chunk in cell_items[range].chunks(WIDTH) {
+                    let j = chunk_indices(chunk, i);
+                    let d = metric.delta_lanes(lanes_i, gather_vector(pos, j));
+                    let near = less(d.norm_squared(), lanes_r2) & valid(chunk.len());
+                    let own = (0..WIDTH).fold(0u32, |m, k| m | (u32::from(j[k] == i) << k));
+                    let bits = near.to_bitmask() & !own;
+                    if found + WIDTH <= stride {
+                        // Lane k to slot found + (lanes kept before k); a lane not
+                        // kept is overwritten by the next one that is.
+                        let window = &mut slots[found..found + WIDTH];
+                        let mut o = 0usize;
+                        for (k, &jk) in j.iter().enumerate() {
+                            window[o] = jk as u32;
+                            o += ((bits >> k) & 1) as usize;
+                        }
+                        found += o;
+                    } else {
+                        for (k, &jk) in j.iter().enumerate() {
+                            if (bits >> k) & 1 == 1 {
+                                if found < stride {
+                                    slots[found] = jk as u32;
+                                }
+                                found += 1;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let kept = found.min(stride);
+        // Canonical order: by index. The loops then sum the pairs inside the support in
+        // the same order whenever the list was built, so a run's results do not depend
+        // on rebuild times (restored or rolled-back runs repeat unbroken ones bit for bit).
+        slots[..kept].sort_unstable();
+        *count = kept as u32;
+        found
     }
 }
 
@@ -608,7 +698,7 @@ impl NeighbourList {
         self.clear_rows();
         self.bin(pos);
         let radius = self.cutoff + self.skin;
-        let r2 = radius * radius;
+        let lanes_r2 = Lanes::splat(radius * radius);
         loop {
             let stride = self.stride;
             // Every count and every slot below a count is written by the loop, and nothing reads
@@ -616,49 +706,23 @@ impl NeighbourList {
             // visible serial share of a build on two threads).
             self.counts.resize(n, 0);
             self.indices.resize(n * stride, 0);
-            let grid = self.grid;
-            let cell_start = &self.cell_start;
-            let cell_items = &self.cell_items;
-            let cell_of = &self.cell_of;
+            let search = RowSearch {
+                pos,
+                metric,
+                grid: self.grid,
+                cell_start: &self.cell_start,
+                cell_items: &self.cell_items,
+                cell_of: &self.cell_of,
+                stride,
+                lanes_r2,
+            };
             let most = self
                 .indices
                 .par_chunks_mut(stride)
                 .zip(self.counts.par_iter_mut())
                 .enumerate()
                 .with_min_len(256)
-                .map(|(i, (slots, count))| {
-                    let pi = pos[i];
-                    let c = cell_of[i] as usize;
-                    let cc = [c % grid.dims[0], c / grid.dims[0]];
-                    let mut xs = [0usize; 3];
-                    let mut ys = [0usize; 3];
-                    let nx = grid.adjacent(cc[0], 0, &mut xs);
-                    let ny = grid.adjacent(cc[1], 1, &mut ys);
-                    let mut found = 0usize;
-                    for &cy in &ys[..ny] {
-                        for &cx in &xs[..nx] {
-                            let cell = grid.index([cx, cy]);
-                            let range = cell_start[cell] as usize..cell_start[cell + 1] as usize;
-                            for &j in &cell_items[range] {
-                                if j as usize != i
-                                    && metric.delta(pi, pos[j as usize]).norm_squared() < r2
-                                {
-                                    if found < stride {
-                                        slots[found] = j;
-                                    }
-                                    found += 1;
-                                }
-                            }
-                        }
-                    }
-                    let kept = found.min(stride);
-                    // Canonical order: by index. The loops then sum the pairs inside the support in
-                    // the same order whenever the list was built, so a run's results do not depend
-                    // on rebuild times (restored or rolled-back runs repeat unbroken ones bit for bit).
-                    insertion_sort(&mut slots[..kept]);
-                    *count = kept as u32;
-                    found
-                })
+                .map(|(i, (slots, count))| search.row(i, slots, count))
                 .reduce(|| 0, usize::max);
             if most <= stride {
                 self.overflow = None;
@@ -803,13 +867,6 @@ mod tests {
         let (_, count) = nl.overflow().expect("overflow reported");
         assert_eq!(count, MAX_NEIGHBOURS + 9);
         assert!(nl.of(0).len() <= MAX_NEIGHBOURS);
-    }
-
-    #[test]
-    fn insertion_sort_sorts() {
-        let mut v = vec![5, 1, 4, 4, 9, 0, 2];
-        insertion_sort(&mut v);
-        assert_eq!(v, vec![0, 1, 2, 4, 4, 5, 9]);
     }
 
     #[test]

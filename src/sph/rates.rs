@@ -7,6 +7,10 @@ use rayon::prelude::*;
 use super::continuity::{diffusion_term, divergence_term, psi};
 use super::free_surface::SurfaceClass;
 use super::kernel::WendlandC2;
+use super::lanes::{
+    chunk_indices, gather_records, gather_vector, load_padded, sum, LaneVector, Lanes, Record,
+    WIDTH,
+};
 use super::momentum::{pressure_pair, viscous_pi, VISCOUS_EPS, VISCOUS_K};
 use super::neighbors::{within_row, Metric, NeighbourList};
 use super::support_pairs::SupportPairs;
@@ -65,6 +69,9 @@ pub struct RateInputs<'a> {
     /// The fluid rows' pairs within the support with −W'/r, as this stage's renormalisation
     /// found them (`None` where that pass does not run; the loop then tests the list itself).
     pub support: Option<&'a SupportPairs>,
+    /// With `support`: every particle's (x, y, V, ρ) and (u_x, u_y, p, ·) of this stage, packed
+    /// ([`Record`]), which the fluid–fluid pairs read four at a time.
+    pub records: Option<(&'a [Record], &'a [Record])>,
 }
 
 /// How the δ-term enters a scene's rates loop: a compile-time parameter of [`rates_with`], so that
@@ -162,8 +169,10 @@ fn rates_with<M: Metric, const DELTA: u8, const VISC: bool>(
         ghost_delta_grad,
         ghost_pair_floor,
         support,
+        records,
     } = input;
     let support = support.filter(|sp| sp.rows() == acc.len());
+    let records = records.filter(|(g, m)| g.len() == pos.len() && m.len() == pos.len());
     let inv_c0_sq = 1.0 / (fluid.c0 * fluid.c0);
 
     let nf = acc.len();
@@ -255,10 +264,32 @@ fn rates_with<M: Metric, const DELTA: u8, const VISC: bool>(
                 // This stage's pairs within the support, from the renormalisation pass.
                 let (fluid_js, ghost_js) = row.index.split_at(row.fluid);
                 let (fluid_fs, ghost_fs) = row.neg_dw_over_r.split_at(row.fluid);
-                for (&j, &f) in fluid_js.iter().zip(fluid_fs) {
-                    let j = j as usize;
-                    let r_ji = metric.delta(pos[j], ri);
-                    fluid_pair(&mut sums, j, r_ji, r_ji.norm_squared(), f);
+                if let Some((geometry, motion)) = records {
+                    // Four fluid pairs at a time (sph::lanes), the ghosts after them one by one.
+                    let p_eff = if tic_i && p_i < 0.0 { -p_i } else { p_i };
+                    sums = fluid_pairs_lanes::<M, DELTA, VISC>(
+                        LanesRow {
+                            i,
+                            ri,
+                            ui,
+                            rho_i,
+                            p_eff,
+                            gi,
+                            index: fluid_js,
+                            neg_dw_over_r: fluid_fs,
+                        },
+                        metric,
+                        geometry,
+                        motion,
+                        grad_rho,
+                        eps_h2,
+                    );
+                } else {
+                    for (&j, &f) in fluid_js.iter().zip(fluid_fs) {
+                        let j = j as usize;
+                        let r_ji = metric.delta(pos[j], ri);
+                        fluid_pair(&mut sums, j, r_ji, r_ji.norm_squared(), f);
+                    }
                 }
                 for (&j, &f) in ghost_js.iter().zip(ghost_fs) {
                     let j = j as usize;
@@ -329,6 +360,73 @@ fn rates_with<M: Metric, const DELTA: u8, const VISC: bool>(
         .sum()
 }
 
+/// One fluid row of the main pass for [`fluid_pairs_lanes`].
+struct LanesRow<'a> {
+    i: usize,
+    ri: Vector,
+    ui: Vector,
+    rho_i: Real,
+    /// p_i, or −p_i where the tensile-instability control switches F_ij to p_j − p_i.
+    p_eff: Real,
+    gi: Vector,
+    index: &'a [u32],
+    neg_dw_over_r: &'a [Real],
+}
+
+/// The fluid–fluid pairs of one row, four at a time ([`super::lanes`]): the same per-pair terms
+/// as `fluid_pair` in [`rates_with`] (spec §3–4), with F_ij = p_j + p_eff. A padded lane has
+/// j = i and −W'/r = 0, so every term it adds is zero.
+#[inline(always)]
+fn fluid_pairs_lanes<M: Metric, const DELTA: u8, const VISC: bool>(
+    row: LanesRow<'_>,
+    metric: &M,
+    geometry: &[Record],
+    motion: &[Record],
+    grad_rho: &[Vector],
+    eps_h2: Real,
+) -> RateSums {
+    let correction = DELTA == DELTA_CORRECTED;
+    let ri = LaneVector::splat(row.ri);
+    let ui = LaneVector::splat(row.ui);
+    let rho_i = Lanes::splat(row.rho_i);
+    let p_eff = Lanes::splat(row.p_eff);
+    let gi = LaneVector::splat(row.gi);
+    let two = Lanes::splat(2.0);
+    let eps = Lanes::splat(eps_h2);
+    let (mut div, mut diff) = (Lanes::ZERO, Lanes::ZERO);
+    let (mut press, mut visc) = (LaneVector::zeros(), LaneVector::zeros());
+    for (js, fs) in row.index.chunks(WIDTH).zip(row.neg_dw_over_r.chunks(WIDTH)) {
+        let j = chunk_indices(js, row.i);
+        let f = load_padded(fs);
+        let [x, y, v_j, rho_j] = gather_records(geometry, j);
+        let [ux, uy, p_j, _] = gather_records(motion, j);
+        let r_ji = metric.delta_lanes(LaneVector { x, y }, ri);
+        let grad_w = r_ji.scale(f); // ∇_i W_ij
+        let u_ji = LaneVector { x: ux, y: uy } - ui;
+        div += (LaneVector::zeros() - u_ji).dot(grad_w) * v_j;
+        if DELTA != DELTA_OFF {
+            let psi = if correction {
+                let gj = gather_vector(grad_rho, j);
+                two * (rho_j - rho_i) - (gi + gj).dot(r_ji)
+            } else {
+                two * (rho_j - rho_i)
+            };
+            diff += psi * f * v_j;
+        }
+        press += grad_w.scale((p_j + p_eff) * v_j);
+        if VISC {
+            let pi = u_ji.dot(r_ji) / (r_ji.norm_squared() + eps);
+            visc += grad_w.scale(pi * v_j);
+        }
+    }
+    RateSums {
+        div: sum(div),
+        diff: sum(diff),
+        press: press.reduce_add(),
+        visc: visc.reduce_add(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -397,6 +495,7 @@ mod tests {
             ghost_delta_grad: &[],
             ghost_pair_floor: Real::NEG_INFINITY,
             support: None,
+            records: None,
         };
         fluid_rates(
             &fluid,
@@ -465,6 +564,7 @@ mod tests {
             ghost_delta_grad: &[],
             ghost_pair_floor: Real::NEG_INFINITY,
             support: None,
+            records: None,
         };
         fluid_rates(
             &fluid,
@@ -501,5 +601,100 @@ mod tests {
             .zip(&mass)
             .fold(Vector::zeros(), |t, (a, m)| t + a * *m);
         assert!(total.norm() > 1e-8 * scale);
+    }
+
+    /// The main pass read four pairs at a time from the renormalisation loop's support pairs and
+    /// the packed records gives the list path's rates to round-off (only the order of the sums
+    /// differs), with every term on, TIC included, on a disordered set with a skin.
+    #[test]
+    fn four_at_a_time_matches_the_list_path() {
+        use crate::sph::renormalisation::{pack_geometry, renormalise_first, Renormalisation};
+        let (mut pos, metric, _, kernel, dx) = periodic_lattice(20);
+        let mut s: u64 = 7;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as Real / (1u64 << 53) as Real - 0.5
+        };
+        for x in pos.iter_mut() {
+            *x = metric.wrap(*x + Vector::new(rnd(), rnd()) * 0.4 * dx);
+        }
+        let b = SearchBox {
+            min: Vector::zeros(),
+            max: Vector::new(1.0, 1.0),
+            periodic: [true, true],
+        };
+        let mut list = NeighbourList::new(kernel.support(), 0.1 * kernel.support(), &b).unwrap();
+        list.build(&pos, &metric);
+        let n = pos.len();
+        let fluid = FluidParams::new(1.0, 10.0, 0.05, dx);
+        let vel: Vec<Vector> = (0..n).map(|_| Vector::new(rnd(), rnd())).collect();
+        let rho: Vec<Real> = (0..n).map(|_| 1.0 + 0.02 * rnd()).collect();
+        let volume: Vec<Real> = (0..n).map(|_| dx * dx * (1.0 + 0.1 * rnd())).collect();
+        let pressure: Vec<Real> = (0..n).map(|_| 3.0 * rnd()).collect();
+        let mut geometry = Vec::new();
+        pack_geometry(&mut geometry, &pos, &volume, &rho);
+        let mut renorm = Renormalisation::default();
+        renorm.resize(n, false);
+        let mut support = SupportPairs::default();
+        renormalise_first(
+            n,
+            &kernel,
+            &metric,
+            &list,
+            &geometry,
+            &mut renorm,
+            &mut support,
+        );
+        let motion: Vec<Record> = (0..n)
+            .map(|k| [vel[k].x, vel[k].y, pressure[k], 0.0])
+            .collect();
+        let all_terms = RateTerms {
+            delta: Some(0.1),
+            gradient_correction: true,
+            tic: true,
+            viscosity: true,
+            body_force: None,
+        };
+        let input = RateInputs {
+            pos: &pos,
+            vel: &vel,
+            rho: &rho,
+            volume: &volume,
+            pressure: &pressure,
+            grad_rho: &renorm.grad_rho,
+            surface_class: &[],
+            ghost_visc_vel: &[],
+            ghost_no_slip: &[],
+            ghost_acc: &[],
+            ghost_mirror: &[],
+            ghost_delta_rho: &[],
+            ghost_delta_grad: &[],
+            ghost_pair_floor: Real::NEG_INFINITY,
+            support: None,
+            records: None,
+        };
+        let run = |input: RateInputs<'_>| {
+            let mut acc = vec![Vector::zeros(); n];
+            let mut drho = vec![0.0; n];
+            let pairs = fluid_rates(
+                &fluid, &kernel, &all_terms, &metric, &list, input, &mut acc, &mut drho,
+            );
+            (acc, drho, pairs)
+        };
+        let (acc0, drho0, pairs0) = run(input);
+        let (acc1, drho1, pairs1) = run(RateInputs {
+            support: Some(&support),
+            records: Some((&geometry, &motion)),
+            ..input
+        });
+        assert_eq!(pairs0, pairs1);
+        let a_scale = acc0.iter().map(|a| a.norm()).fold(0.0, Real::max);
+        let d_scale = drho0.iter().map(|d| d.abs()).fold(0.0, Real::max);
+        for k in 0..n {
+            assert!((acc0[k] - acc1[k]).norm() <= 1e-12 * a_scale, "acc {k}");
+            assert!((drho0[k] - drho1[k]).abs() <= 1e-12 * d_scale, "drho {k}");
+        }
     }
 }

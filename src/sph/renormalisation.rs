@@ -10,6 +10,10 @@ use rayon::iter::Either;
 use rayon::prelude::*;
 
 use super::kernel::WendlandC2;
+use super::lanes::{
+    chunk_indices, compact_within, gather_records, keep, pack_records, sum, valid, LaneVector,
+    Lanes, Record, WIDTH,
+};
 use super::neighbors::{Metric, NeighbourList};
 use super::support_pairs::{SupportPairs, SupportRowMut};
 use crate::math::{Matrix, Real, Vector};
@@ -82,83 +86,99 @@ pub fn renormalise<M: Metric>(
     out: &mut Renormalisation,
 ) -> u64 {
     let n = out.grad_rho.len();
-    renormalise_first(n, kernel, metric, list, pos, rho, volume, out, None)
+    let mut fields = Vec::new();
+    pack_geometry(&mut fields, pos, volume, rho);
+    renormalise_first(
+        n,
+        kernel,
+        metric,
+        list,
+        &fields,
+        out,
+        &mut SupportPairs::default(),
+    )
+}
+
+/// Packs (x, y, V, ρ) of every particle into `fields`, the records the renormalisation loop
+/// gathers ([`Record`]).
+pub fn pack_geometry(fields: &mut Vec<Record>, pos: &[Vector], volume: &[Real], rho: &[Real]) {
+    pack_records(fields, pos.len(), |k| {
+        [pos[k].x, pos[k].y, volume[k], rho[k]]
+    });
 }
 
 /// What one row of the loop yields: L_i, ⟨∇ρ⟩ᴸ_i, λ_i, ν_i and the pairs within the support.
 type RowSums = (Matrix, Vector, Real, Vector, u64);
 
-/// L_i⁻¹ and the two gradient sums of particle i in one pass over its neighbours; with `STORE`,
-/// the pairs within the support and their −W'/r go into `row` as well
-/// ([`SupportPairs`], for the main pass).
+/// L_i⁻¹ and the two gradient sums of particle i, in two passes over its row, four entries at a
+/// time ([`super::lanes`]): first the list entries within the support are compacted into `row`
+/// ([`compact_within`]: no square root, no kernel), then the sums run over that compact row,
+/// which also receives each pair's −W'/r ([`SupportPairs`], for the main pass). Summing over the
+/// compact row keeps the lanes' order a function of the pairs within the support alone, never of
+/// the skin, so results do not depend on when the list was built. L_i⁻¹ is summed as the
+/// symmetric matrix it is (one off-diagonal sum).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn row_sums<M: Metric, const STORE: bool>(
+fn row_sums<M: Metric>(
     i: usize,
     n_fluid: usize,
     kernel: &WendlandC2,
     metric: &M,
     list: &NeighbourList,
-    pos: &[Vector],
-    rho: &[Real],
-    volume: &[Real],
-    row: Option<SupportRowMut<'_>>,
+    fields: &[Record],
+    row: SupportRowMut<'_>,
 ) -> RowSums {
-    let support2 = kernel.support() * kernel.support();
-    let rho_i = rho[i];
-    let mut m = Matrix::zeros();
-    let mut g = Vector::zeros();
-    let mut s = Vector::zeros();
-    let mut pairs = 0u64;
-    let mut fluid = 0u32;
-    let mut row = row;
-    for (j, r_ji, r2) in list.within(i, pos, metric, support2) {
-        let f = kernel.neg_derivative_over_r(r2.sqrt());
-        if STORE {
-            if let Some(row) = row.as_mut() {
-                row.index[pairs as usize] = j as u32;
-                row.neg_dw_over_r[pairs as usize] = f;
-            }
-            fluid += u32::from(j < n_fluid);
-        }
-        pairs += 1;
+    let support2 = Lanes::splat(kernel.support() * kernel.support());
+    let [xi, yi, _, rho_i] = fields[i];
+    let ri = LaneVector::splat(Vector::new(xi, yi));
+    let rho_i = Lanes::splat(rho_i);
+    let pairs = compact_within(list.of(i), i, ri, fields, metric, support2, row.index);
+    let (mut m00, mut m01, mut m11) = (Lanes::ZERO, Lanes::ZERO, Lanes::ZERO);
+    let mut g = LaneVector::zeros();
+    let mut s = LaneVector::zeros();
+    let index = &row.index[..pairs];
+    for (c, chunk) in index.chunks(WIDTH).enumerate() {
+        let j = chunk_indices(chunk, i);
+        let [x, y, v, rho_j] = gather_records(fields, j);
+        let r_ji = metric.delta_lanes(LaneVector { x, y }, ri);
+        let f = keep(
+            valid(chunk.len()),
+            kernel.neg_derivative_over_r_lanes(r_ji.norm_squared().sqrt()),
+        );
+        row.neg_dw_over_r[c * WIDTH..(c + 1) * WIDTH].copy_from_slice(&f.to_array());
         // ∇_i W_ij V_j = (−W'/r) r_ji V_j.
-        let gw = r_ji * (f * volume[j]);
-        m += gw * r_ji.transpose();
-        g += gw * (rho[j] - rho_i);
+        let gw = r_ji.scale(f * v);
+        m00 += gw.x * r_ji.x;
+        m01 += gw.x * r_ji.y;
+        m11 += gw.y * r_ji.y;
+        g += gw.scale(rho_j - rho_i);
         s += gw;
     }
-    if let Some(row) = row {
-        *row.count = pairs as u32;
-        *row.fluid = fluid;
-    }
+    *row.count = pairs as u32;
+    // Rows are in index order, fluid first.
+    *row.fluid = index.partition_point(|&j| (j as usize) < n_fluid) as u32;
+    let m01 = sum(m01);
+    let m = Matrix::new(sum(m00), m01, m01, sum(m11));
+    let (g, s) = (g.reduce_add(), s.reduce_add());
     let l = renormalisation_matrix(&m);
-    (l, l * g, smallest_eigenvalue(&m), -(l * s), pairs)
+    (l, l * g, smallest_eigenvalue(&m), -(l * s), pairs as u64)
 }
 
 /// The `renormalisation` pass for the first `n` particles of `out` (the fluid, when ghosts follow:
-/// their entries are the caller's, and they take part here only as neighbours j). With `support`,
-/// it also records each row's pairs within the support for the main pass ([`SupportPairs`]).
+/// their entries are the caller's, and they take part here only as neighbours j), over the
+/// particles' (x, y, V, ρ) records ([`pack_geometry`]). It also records each row's pairs within
+/// the support, with −W'/r, in `support` for the main pass ([`SupportPairs`]).
 #[allow(clippy::too_many_arguments)]
 pub fn renormalise_first<M: Metric>(
     n: usize,
     kernel: &WendlandC2,
     metric: &M,
     list: &NeighbourList,
-    pos: &[Vector],
-    rho: &[Real],
-    volume: &[Real],
+    fields: &[Record],
     out: &mut Renormalisation,
-    support: Option<&mut SupportPairs>,
+    support: &mut SupportPairs,
 ) -> u64 {
-    let store = support.is_some();
-    let rows = match support {
-        Some(sp) => {
-            sp.size_for(n, list.stride());
-            Either::Left(sp.rows_mut().map(Some))
-        }
-        None => Either::Right((0..n).into_par_iter().map(|_| None)),
-    };
+    support.size_for(n, list.stride());
     let matrices = if out.l.is_empty() {
         Either::Left((0..n).into_par_iter().map(|_| None))
     } else {
@@ -169,15 +189,11 @@ pub fn renormalise_first<M: Metric>(
         .zip(out.lambda[..n].par_iter_mut())
         .zip(out.normal[..n].par_iter_mut())
         .zip(matrices)
-        .zip(rows)
+        .zip(support.rows_mut())
         .enumerate()
         .with_min_len(256)
         .map(|(i, ((((grad, lambda), normal), l_out), row))| {
-            let (l, gr, la, nu, pairs) = if store {
-                row_sums::<M, true>(i, n, kernel, metric, list, pos, rho, volume, row)
-            } else {
-                row_sums::<M, false>(i, n, kernel, metric, list, pos, rho, volume, row)
-            };
+            let (l, gr, la, nu, pairs) = row_sums(i, n, kernel, metric, list, fields, row);
             (*grad, *lambda, *normal) = (gr, la, nu);
             if let Some(l_out) = l_out {
                 *l_out = l;

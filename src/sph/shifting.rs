@@ -14,7 +14,12 @@ use rayon::prelude::*;
 
 use super::free_surface::SurfaceClass;
 use super::kernel::WendlandC2;
+use super::lanes::{
+    chunk_indices, compact_within, gather_records, keep, pack_records, valid, LaneVector, Lanes,
+    Record, WIDTH,
+};
 use super::neighbors::{Metric, NeighbourList};
+use super::support_pairs::SupportPairs;
 use crate::math::{Real, Vector};
 
 /// Parameters of the shifting law.
@@ -36,10 +41,11 @@ pub struct ShiftingParams {
     pub free_surface: bool,
 }
 
-/// xⁿ for a small non-negative n by repeated squaring (`powi` is a libm call on the hot path).
+/// xⁿ lane by lane for a small non-negative n by repeated squaring (`powi` is a libm call on the
+/// hot path).
 #[inline(always)]
-fn integer_power(x: Real, n: i32) -> Real {
-    let (mut base, mut e, mut out) = (x, n.max(0) as u32, 1.0);
+fn integer_power_lanes(x: Lanes, n: i32) -> Lanes {
+    let (mut base, mut e, mut out) = (x, n.max(0) as u32, Lanes::ONE);
     while e > 0 {
         if e & 1 == 1 {
             out *= base;
@@ -99,8 +105,12 @@ pub fn away_from_walls(dr: Vector, wall: Vector) -> Vector {
 }
 
 /// The `particle_shifting` pass: writes δr̂_i into `shift` and returns (pairs, safeguard hits).
-/// Entries j ≥ `shift.len()` of the inputs are ghosts: they complete the support, and no shift
-/// points into them ([`away_from_walls`]).
+/// `fields` holds every particle's (x, y, m, ρ) ([`pack_shifting_fields`]). Entries j ≥
+/// `shift.len()` are ghosts: they complete the support, and no shift points into them
+/// ([`away_from_walls`]). Each row's pairs within the support are first compacted into `scratch`
+/// ([`compact_within`]), then summed four at a time ([`super::lanes`]): the lanes' order then
+/// depends on those pairs alone, not on when the list was built. Rows are in index order, fluid
+/// first, so the wall sum runs over the row's tail.
 #[allow(clippy::too_many_arguments)]
 pub fn shift_displacements<M: Metric>(
     kernel: &WendlandC2,
@@ -109,43 +119,53 @@ pub fn shift_displacements<M: Metric>(
     dx: Real,
     metric: &M,
     list: &NeighbourList,
-    pos: &[Vector],
-    rho: &[Real],
-    mass: &[Real],
+    fields: &[Record],
     surface: Option<SurfaceInputs<'_>>,
     shift: &mut [Vector],
+    scratch: &mut SupportPairs,
 ) -> (u64, u64) {
     let h = kernel.h;
-    let support2 = kernel.support() * kernel.support();
+    let support2 = Lanes::splat(kernel.support() * kernel.support());
     let scale = params.coefficient * dt * params.u_max / h * (2.0 * h) * (2.0 * h);
     let n_fluid = shift.len();
-    let w_dx = kernel.value(dx);
+    let w_dx = Lanes::splat(kernel.value(dx));
+    let r_coeff = Lanes::splat(params.r);
     let limit = params.limit * dx;
+    scratch.size_for(n_fluid, list.stride());
     shift
         .par_iter_mut()
+        .zip(scratch.rows_mut())
         .enumerate()
         .with_min_len(256)
-        .map(|(i, out)| {
-            let rho_i = rho[i];
-            let mut sum = Vector::zeros();
-            let mut wall = Vector::zeros();
-            let mut pairs = 0u64;
-            for (j, r_ji, r2) in list.within(i, pos, metric, support2) {
-                pairs += 1;
-                let r = r2.sqrt();
-                let ratio = kernel.value(r) / w_dx;
-                let anti_clump = 1.0 + params.r * integer_power(ratio, params.n);
-                let f = kernel.neg_derivative_over_r(r);
-                sum += r_ji * (f * anti_clump * mass[j] / (rho_i + rho[j]));
-                if j >= n_fluid {
-                    wall += r_ji * (f * mass[j] / rho[j]);
+        .map(|(i, (out, row))| {
+            let [xi, yi, _, rho_i] = fields[i];
+            let ri = LaneVector::splat(Vector::new(xi, yi));
+            let rho_i = Lanes::splat(rho_i);
+            let pairs = compact_within(list.of(i), i, ri, fields, metric, support2, row.index);
+            let within = &row.index[..pairs];
+            let split = within.partition_point(|&j| (j as usize) < n_fluid);
+            let mut sum = LaneVector::zeros();
+            let mut wall = LaneVector::zeros();
+            for (part, ghosts) in [(&within[..split], false), (&within[split..], true)] {
+                for chunk in part.chunks(WIDTH) {
+                    let j = chunk_indices(chunk, i);
+                    let [x, y, m_j, rho_j] = gather_records(fields, j);
+                    let r_ji = metric.delta_lanes(LaneVector { x, y }, ri);
+                    let r = r_ji.norm_squared().sqrt();
+                    let ratio = kernel.value_lanes(r) / w_dx;
+                    let anti_clump = Lanes::ONE + r_coeff * integer_power_lanes(ratio, params.n);
+                    let f = keep(valid(chunk.len()), kernel.neg_derivative_over_r_lanes(r));
+                    sum += r_ji.scale(f * anti_clump * m_j / (rho_i + rho_j));
+                    if ghosts {
+                        wall += r_ji.scale(f * m_j / rho_j);
+                    }
                 }
             }
-            let mut dr = sum * (-scale);
+            let mut dr = sum.reduce_add() * (-scale);
             if let Some(s) = surface {
                 dr = surface_treatment(dr, s.lambda[i], s.class[i], s.normal[i]);
             }
-            dr = away_from_walls(dr, wall);
+            dr = away_from_walls(dr, wall.reduce_add());
             let len = dr.norm();
             let mut hit = 0u64;
             if len > limit {
@@ -153,9 +173,14 @@ pub fn shift_displacements<M: Metric>(
                 hit = 1;
             }
             *out = dr;
-            (pairs, hit)
+            (pairs as u64, hit)
         })
         .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
+}
+
+/// Packs (x, y, m, ρ) of every particle into `fields`, the records the shifting loop gathers.
+pub fn pack_shifting_fields(fields: &mut Vec<Record>, pos: &[Vector], mass: &[Real], rho: &[Real]) {
+    pack_records(fields, pos.len(), |k| [pos[k].x, pos[k].y, mass[k], rho[k]]);
 }
 
 #[cfg(test)]
@@ -165,7 +190,10 @@ mod tests {
     #[test]
     fn integer_power_matches_powi() {
         for n in 0..9 {
-            assert!((integer_power(0.7, n) - 0.7f64.powi(n)).abs() < 1e-15);
+            let lanes = integer_power_lanes(Lanes::new([0.7, 0.3, 1.0, 0.0]), n).to_array();
+            for (k, x) in [0.7f64, 0.3, 1.0, 0.0].into_iter().enumerate() {
+                assert!((lanes[k] - x.powi(n)).abs() < 1e-15);
+            }
         }
     }
 

@@ -1,16 +1,16 @@
 //! The pairs inside the kernel support, found once per stage.
 //!
 //! The neighbour list holds a superset of each particle's pairs (the Verlet skin), in index order.
-//! The first neighbour loop of a stage (`renormalisation`) already works out, for every entry j of
-//! fluid particle i's row, whether |r_ji| < 2h and, if so, the kernel's −W'(r)/r (spec §1). It
-//! writes those pairs here, compacted in row order with that scalar, and the main pass
-//! (`rates`, spec §3–4) then reads them instead of testing the skin, taking the square root and
-//! evaluating the kernel a second time. The values are the same numbers computed the same way, so
-//! the results do not change.
+//! The first neighbour loop of a stage (`renormalisation`) compacts, for fluid particle i's row,
+//! the entries j with |r_ji| < 2h into a row here, sums over that row and writes each pair's
+//! −W'(r)/r beside it (spec §1). The main pass (`rates`, spec §3–4) then reads them instead of
+//! testing the skin, taking the square root and evaluating the kernel a second time. At the end of
+//! a step the shifting pass, whose positions are new, compacts its own pairs into the same storage.
 //!
 //! A row is stored only for the fluid particles (the rows the rates loop visits), in fixed-stride
 //! storage sized from the neighbour list's stride: no allocation once it has grown to it.
 
+use super::lanes::WIDTH;
 use crate::math::Real;
 
 /// Per fluid particle: its neighbours within the support, with −W'/r, fluid neighbours first (the
@@ -49,10 +49,12 @@ pub struct SupportRowMut<'a> {
 }
 
 impl SupportPairs {
-    /// Sizes the storage for `rows` particles of at most `stride` neighbours each (grows only).
+    /// Sizes the storage for `rows` particles of at most `stride` neighbours each (grows only),
+    /// with room for one chunk of [`WIDTH`] beyond a full row (the renormalisation loop writes a
+    /// chunk's lanes before it knows which it keeps).
     pub fn size_for(&mut self, rows: usize, stride: usize) {
         self.rows = rows;
-        self.stride = self.stride.max(stride).max(1);
+        self.stride = self.stride.max(stride + WIDTH);
         let need = rows * self.stride;
         if self.index.len() < need {
             self.index.resize(need, 0);
