@@ -472,6 +472,14 @@ fn run(
         st.neighbour_seconds,
         wall - st.rhs_seconds - st.neighbour_seconds
     );
+    let mut passes = st.pass_seconds();
+    passes.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let passes: Vec<String> = passes
+        .iter()
+        .filter(|(_, s)| *s > 0.0)
+        .map(|(name, s)| format!("{name} {s:.2} s"))
+        .collect();
+    println!("  passes          {}", passes.join(", "));
     if st.shifts > 0 {
         println!(
             "  shifting cap    {} of {} shifts clipped",
