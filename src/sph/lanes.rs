@@ -206,13 +206,20 @@ pub fn compact_within<M: Metric>(
         let [x, y, _, _] = gather_records(fields, j);
         let r2 = metric.delta_lanes(LaneVector { x, y }, ri).norm_squared();
         let bits = (less(r2, radius2) & valid(chunk.len())).to_bitmask();
-        let window = &mut out[kept..kept + WIDTH];
-        let mut o = 0usize;
-        for (k, &jk) in j.iter().enumerate() {
-            window[o] = jk as u32;
-            o += ((bits >> k) & 1) as usize;
-        }
-        kept += o;
+        kept += compact_chunk(&mut out[kept..kept + WIDTH], j, bits);
+    }
+    kept
+}
+
+/// Writes the chunk's indices `j` whose lanes are set in `bits` to the front of `window`, in lane
+/// order, and returns how many: lane k goes to the slot counted by the lanes kept before it, and
+/// a lane not kept is overwritten by the next one that is (no branch per lane).
+#[inline(always)]
+pub fn compact_chunk(window: &mut [u32], j: [usize; WIDTH], bits: u32) -> usize {
+    let mut kept = 0usize;
+    for (k, &jk) in j.iter().enumerate() {
+        window[kept] = jk as u32;
+        kept += ((bits >> k) & 1) as usize;
     }
     kept
 }
@@ -270,5 +277,8 @@ mod tests {
         assert_eq!(d.to_array(), [8.0, 4.0, 4.0, 8.0]);
         assert_eq!(load_padded(&[1.0, 2.0]).to_array(), [1.0, 2.0, 0.0, 0.0]);
         assert_eq!(sum(Lanes::new([1.0, 2.0, 3.0, 4.0])), 10.0);
+        let mut window = [0u32; WIDTH];
+        assert_eq!(compact_chunk(&mut window, [7, 8, 9, 10], 0b1010), 2);
+        assert_eq!(window[..2], [8, 10]);
     }
 }

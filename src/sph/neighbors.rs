@@ -10,7 +10,9 @@
 
 use rayon::prelude::*;
 
-use super::lanes::{chunk_indices, gather_vector, greater, less, valid, LaneVector, Lanes, WIDTH};
+use super::lanes::{
+    chunk_indices, compact_chunk, gather_vector, greater, less, valid, LaneVector, Lanes, WIDTH,
+};
 use crate::math::{Real, Vector};
 
 /// How the distance between two points is measured: plain or with periodic images.
@@ -333,15 +335,7 @@ impl<M: Metric> RowSearch<'_, M> {
                     let own = (0..WIDTH).fold(0u32, |m, k| m | (u32::from(j[k] == i) << k));
                     let bits = near.to_bitmask() & !own;
                     if found + WIDTH <= stride {
-                        // Lane k to slot found + (lanes kept before k); a lane not
-                        // kept is overwritten by the next one that is.
-                        let window = &mut slots[found..found + WIDTH];
-                        let mut o = 0usize;
-                        for (k, &jk) in j.iter().enumerate() {
-                            window[o] = jk as u32;
-                            o += ((bits >> k) & 1) as usize;
-                        }
-                        found += o;
+                        found += compact_chunk(&mut slots[found..found + WIDTH], j, bits);
                     } else {
                         for (k, &jk) in j.iter().enumerate() {
                             if (bits >> k) & 1 == 1 {

@@ -452,6 +452,66 @@ mod tests {
         (pos, metric, list, kernel, dx)
     }
 
+    /// Inputs for a fluid without ghosts, free surface or support pairs (the list path).
+    fn fluid_only<'a>(
+        pos: &'a [Vector],
+        vel: &'a [Vector],
+        rho: &'a [Real],
+        volume: &'a [Real],
+        pressure: &'a [Real],
+        grad_rho: &'a [Vector],
+    ) -> RateInputs<'a> {
+        RateInputs {
+            pos,
+            vel,
+            rho,
+            volume,
+            pressure,
+            grad_rho,
+            surface_class: &[],
+            ghost_visc_vel: &[],
+            ghost_no_slip: &[],
+            ghost_acc: &[],
+            ghost_mirror: &[],
+            ghost_delta_rho: &[],
+            ghost_delta_grad: &[],
+            ghost_pair_floor: Real::NEG_INFINITY,
+            support: None,
+            records: None,
+        }
+    }
+
+    /// A reproducible generator of numbers in [−0.5, 0.5).
+    fn lcg(seed: u64) -> impl FnMut() -> Real {
+        let mut s = seed;
+        move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as Real / (1u64 << 53) as Real - 0.5
+        }
+    }
+
+    /// The n × n periodic lattice with every particle moved by up to ±0.2 Δx, and its list with a
+    /// skin of 0.1 of the support.
+    fn disordered_lattice(
+        n: usize,
+        rnd: &mut impl FnMut() -> Real,
+    ) -> (Vec<Vector>, PeriodicMetric, NeighbourList, WendlandC2, Real) {
+        let (mut pos, metric, _, kernel, dx) = periodic_lattice(n);
+        for x in pos.iter_mut() {
+            *x = metric.wrap(*x + Vector::new(rnd(), rnd()) * 0.4 * dx);
+        }
+        let b = SearchBox {
+            min: Vector::zeros(),
+            max: Vector::new(1.0, 1.0),
+            periodic: [true, true],
+        };
+        let mut list = NeighbourList::new(kernel.support(), 0.1 * kernel.support(), &b).unwrap();
+        list.build(&pos, &metric);
+        (pos, metric, list, kernel, dx)
+    }
+
     fn terms(viscosity: bool, tic: bool) -> RateTerms {
         RateTerms {
             delta: None,
@@ -479,24 +539,7 @@ mod tests {
         let pressure = vec![0.0; pos.len()];
         let mut acc = vec![Vector::zeros(); pos.len()];
         let mut drho = vec![0.0; pos.len()];
-        let input = RateInputs {
-            pos: &pos,
-            vel: &vel,
-            rho: &rho,
-            volume: &volume,
-            pressure: &pressure,
-            grad_rho: &[],
-            surface_class: &[],
-            ghost_visc_vel: &[],
-            ghost_no_slip: &[],
-            ghost_acc: &[],
-            ghost_mirror: &[],
-            ghost_delta_rho: &[],
-            ghost_delta_grad: &[],
-            ghost_pair_floor: Real::NEG_INFINITY,
-            support: None,
-            records: None,
-        };
+        let input = fluid_only(&pos, &vel, &rho, &volume, &pressure, &[]);
         fluid_rates(
             &fluid,
             &kernel,
@@ -521,24 +564,8 @@ mod tests {
     /// on a disordered set with arbitrary pressures and velocities.
     #[test]
     fn pressure_and_viscous_terms_conserve_momentum() {
-        let (mut pos, metric, _, kernel, dx) = periodic_lattice(24);
-        let mut s: u64 = 99;
-        let mut rnd = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as Real / (1u64 << 53) as Real - 0.5
-        };
-        for x in pos.iter_mut() {
-            *x = metric.wrap(*x + Vector::new(rnd(), rnd()) * 0.4 * dx);
-        }
-        let b = SearchBox {
-            min: Vector::zeros(),
-            max: Vector::new(1.0, 1.0),
-            periodic: [true, true],
-        };
-        let mut list = NeighbourList::new(kernel.support(), 0.1 * kernel.support(), &b).unwrap();
-        list.build(&pos, &metric);
+        let mut rnd = lcg(99);
+        let (pos, metric, list, kernel, dx) = disordered_lattice(24, &mut rnd);
         let fluid = FluidParams::new(1.0, 10.0, 0.05, dx);
         let n = pos.len();
         let vel: Vec<Vector> = (0..n).map(|_| Vector::new(rnd(), rnd())).collect();
@@ -548,24 +575,7 @@ mod tests {
         let volume: Vec<Real> = mass.iter().zip(&rho).map(|(m, r)| m / r).collect();
         let mut acc = vec![Vector::zeros(); n];
         let mut drho = vec![0.0; n];
-        let input = RateInputs {
-            pos: &pos,
-            vel: &vel,
-            rho: &rho,
-            volume: &volume,
-            pressure: &pressure,
-            grad_rho: &[],
-            surface_class: &[],
-            ghost_visc_vel: &[],
-            ghost_no_slip: &[],
-            ghost_acc: &[],
-            ghost_mirror: &[],
-            ghost_delta_rho: &[],
-            ghost_delta_grad: &[],
-            ghost_pair_floor: Real::NEG_INFINITY,
-            support: None,
-            records: None,
-        };
+        let input = fluid_only(&pos, &vel, &rho, &volume, &pressure, &[]);
         fluid_rates(
             &fluid,
             &kernel,
@@ -609,24 +619,8 @@ mod tests {
     #[test]
     fn four_at_a_time_matches_the_list_path() {
         use crate::sph::renormalisation::{pack_geometry, renormalise_first, Renormalisation};
-        let (mut pos, metric, _, kernel, dx) = periodic_lattice(20);
-        let mut s: u64 = 7;
-        let mut rnd = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as Real / (1u64 << 53) as Real - 0.5
-        };
-        for x in pos.iter_mut() {
-            *x = metric.wrap(*x + Vector::new(rnd(), rnd()) * 0.4 * dx);
-        }
-        let b = SearchBox {
-            min: Vector::zeros(),
-            max: Vector::new(1.0, 1.0),
-            periodic: [true, true],
-        };
-        let mut list = NeighbourList::new(kernel.support(), 0.1 * kernel.support(), &b).unwrap();
-        list.build(&pos, &metric);
+        let mut rnd = lcg(7);
+        let (pos, metric, list, kernel, dx) = disordered_lattice(20, &mut rnd);
         let n = pos.len();
         let fluid = FluidParams::new(1.0, 10.0, 0.05, dx);
         let vel: Vec<Vector> = (0..n).map(|_| Vector::new(rnd(), rnd())).collect();
@@ -657,24 +651,7 @@ mod tests {
             viscosity: true,
             body_force: None,
         };
-        let input = RateInputs {
-            pos: &pos,
-            vel: &vel,
-            rho: &rho,
-            volume: &volume,
-            pressure: &pressure,
-            grad_rho: &renorm.grad_rho,
-            surface_class: &[],
-            ghost_visc_vel: &[],
-            ghost_no_slip: &[],
-            ghost_acc: &[],
-            ghost_mirror: &[],
-            ghost_delta_rho: &[],
-            ghost_delta_grad: &[],
-            ghost_pair_floor: Real::NEG_INFINITY,
-            support: None,
-            records: None,
-        };
+        let input = fluid_only(&pos, &vel, &rho, &volume, &pressure, &renorm.grad_rho);
         let run = |input: RateInputs<'_>| {
             let mut acc = vec![Vector::zeros(); n];
             let mut drho = vec![0.0; n];
