@@ -141,8 +141,8 @@ enum Command {
     /// Throughput, memory and 2-thread speed-up on TGV (N = 100), the dam break (40 per a) and
     /// fish_control: particles, particle-steps/s, pair interactions/s per core, heap per particle.
     Bench {
-        /// Wall seconds of one timed segment on 1 thread; the 2-thread segment after it times the
-        /// same number of steps from the same state.
+        /// Wall seconds of the first timed segment (1 thread); it fixes the step count of every
+        /// segment, each of which starts from the same warmed-up state.
         #[arg(long, default_value_t = 2.0)]
         seconds: f64,
         /// Timed segments per scene and thread count, alternating between 1 and 2 threads; the
@@ -698,7 +698,7 @@ fn bench(seconds: f64, repeats: usize, only: &[String], json: bool) -> Result<()
         .filter(|(n, _)| only.is_empty() || only.iter().any(|o| o == n))
     {
         eprintln!(
-            "bench: {name} ({repeats} segments of {seconds} s on 1 thread, each followed by the same steps on 2) ..."
+            "bench: {name} ({repeats} segments on 1 thread and on 2, alternating, each the steps of {seconds} s on 1 thread from the same state) ..."
         );
         let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
         let r = bench::bench_scene(name, &o, seconds, repeats, &heap_bytes)

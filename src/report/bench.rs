@@ -181,11 +181,12 @@ pub fn bench_scene(
     drop(solver);
     // One solver per pool; the timed segments alternate between the pools, and each pool's best
     // segment counts: on a shared VM a neighbour's load then hits both thread counts alike, and
-    // the best segment estimates what the machine does when it is free. The 1-thread segment runs
-    // for `seconds`; the 2-thread one then takes the same number of steps, so the two pools time
-    // the same steps from the same state (results do not depend on the thread count), and a scene
-    // whose steps get dearer as it evolves (the dam break rebuilds its list more often as the
-    // front speeds up) does not bias the speed-up.
+    // the best segment estimates what the machine does when it is free. Every segment starts from
+    // the same warmed-up state and takes the same steps: the first (1 thread) runs for `seconds`
+    // and fixes the step count for all the others. So the pools time the same work (results do
+    // not depend on the thread count), a scene whose steps get dearer as it evolves (the dam break
+    // rebuilds its list more often as the front speeds up) biases neither the speed-up nor the
+    // best-of, and more repeats never run a scene into its late, unstable phase.
     let threads = [1usize, 2];
     let mut pools = Vec::new();
     let mut solvers = Vec::new();
@@ -198,10 +199,12 @@ pub fn bench_scene(
         pools.push(pool);
     }
     let mut best: Vec<Option<ThreadRun>> = vec![None; threads.len()];
+    let warm = solvers[0].state();
+    let mut length = Length::Seconds(seconds);
     for _ in 0..repeats.max(1) {
-        let mut length = Length::Seconds(seconds);
         for (k, &t) in threads.iter().enumerate() {
             let solver = &mut solvers[k];
+            solver.restore(&warm)?;
             let seg = pools[k].install(|| segment(solver, t, particles, length))?;
             length = Length::Steps(seg.steps);
             if best[k]

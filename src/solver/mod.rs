@@ -334,6 +334,10 @@ impl Solver {
             &search,
         )?;
         list.size_for_spacing(fluid.dx);
+        if boundary.is_some() {
+            // The ghosts follow the fluid in the combined arrays; their rows need only fluid.
+            list.sources_only_below(particles.len());
+        }
         let d = config.domain;
         let metric = if d.periodic == [false, false] {
             MetricKind::Open(OpenMetric)

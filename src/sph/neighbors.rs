@@ -297,6 +297,7 @@ struct RowSearch<'a, M> {
     cell_of: &'a [u32],
     stride: usize,
     lanes_r2: Lanes,
+    sources_below: usize,
 }
 
 impl<M: Metric> RowSearch<'_, M> {
@@ -313,6 +314,7 @@ impl<M: Metric> RowSearch<'_, M> {
             cell_of,
             stride,
             lanes_r2,
+            sources_below,
         } = *self;
         let pi = pos[i];
         let c = cell_of[i] as usize;
@@ -326,9 +328,14 @@ impl<M: Metric> RowSearch<'_, M> {
         for &cy in &ys[..ny] {
             for &cx in &xs[..nx] {
                 let cell = grid.index([cx, cy]);
-                let range = cell_start[cell] as usize..cell_start[cell + 1] as usize;
+                let mut items =
+                    &cell_items[cell_start[cell] as usize..cell_start[cell + 1] as usize];
+                if i >= sources_below {
+                    // A cell's items are in index order: the sources come first.
+                    items = &items[..items.partition_point(|&j| (j as usize) < sources_below)];
+                }
                 // Four candidates at a time (sph::lanes), kept in candidate order.
-                for chunk in cell_items[range].chunks(WIDTH) {
+                for chunk in items.chunks(WIDTH) {
                     let j = chunk_indices(chunk, i);
                     let d = metric.delta_lanes(lanes_i, gather_vector(pos, j));
                     let near = less(d.norm_squared(), lanes_r2) & valid(chunk.len());
@@ -376,6 +383,9 @@ pub struct NeighbourList {
     grid: Grid,
     built: bool,
     overflow: Option<(usize, usize)>,
+    /// Rows of particles from this index on hold only neighbours below it
+    /// ([`Self::sources_only_below`]).
+    sources_below: usize,
     /// Rows that stand in for some particles' built lists until the next build or invalidation
     /// ([`Self::restrict`]): per particle the row, or [`NO_ROW`].
     row_of: Vec<u32>,
@@ -420,6 +430,7 @@ impl NeighbourList {
             grid,
             built: false,
             overflow: None,
+            sources_below: usize::MAX,
             row_of: Vec::new(),
             restricted: Vec::new(),
             row_counts: Vec::new(),
@@ -444,6 +455,15 @@ impl NeighbourList {
         let r = (self.cutoff + self.skin) / spacing;
         let uniform = crate::math::PI * r * r;
         self.stride = ((1.25 * uniform).ceil() as usize).clamp(16, MAX_NEIGHBOURS);
+    }
+
+    /// From the next build on, the rows of particles k ≥ `first` list only the neighbours j <
+    /// `first`: with the fluid first and the ghosts after, a ghost's row holds its fluid
+    /// neighbours alone, all that the ghost passes read (they stop at the first j ≥ n_fluid), and
+    /// the build does not test ghost against ghost.
+    pub fn sources_only_below(&mut self, first: usize) {
+        self.sources_below = first;
+        self.built = false;
     }
 
     /// The interaction radius 2h.
@@ -709,6 +729,7 @@ impl NeighbourList {
                 cell_of: &self.cell_of,
                 stride,
                 lanes_r2,
+                sources_below: self.sources_below,
             };
             let most = self
                 .indices
