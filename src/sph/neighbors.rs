@@ -826,6 +826,34 @@ mod tests {
         assert_matches_brute(&nl, &pos, &OpenMetric, 4.0 * dx);
     }
 
+    /// With `sources_only_below(first)`, rows below `first` are whole and the rows from `first` on
+    /// are the leading part (j < first) of the whole ones.
+    #[test]
+    fn rows_from_a_split_hold_only_the_sources() {
+        let dx = 0.05;
+        let pos = lattice(20, dx, 0.3 * dx);
+        let b = SearchBox {
+            min: Vector::zeros(),
+            max: Vector::new(1.0, 1.0),
+            periodic: [false, false],
+        };
+        let mut whole = NeighbourList::new(4.0 * dx, 0.4 * dx, &b).unwrap();
+        whole.build(&pos, &OpenMetric);
+        let first = pos.len() / 3;
+        let mut split = NeighbourList::new(4.0 * dx, 0.4 * dx, &b).unwrap();
+        split.sources_only_below(first);
+        split.build(&pos, &OpenMetric);
+        for i in 0..pos.len() {
+            let all = whole.of(i);
+            let want = if i < first {
+                all
+            } else {
+                &all[..all.partition_point(|&j| (j as usize) < first)]
+            };
+            assert_eq!(split.of(i), want, "particle {i}");
+        }
+    }
+
     /// Moving particles by less than skin/2 keeps the list valid; more than that invalidates it.
     #[test]
     fn skin_bound_is_enforced() {
