@@ -118,7 +118,9 @@ type RowSums = (Matrix, Vector, Real, Vector, u64);
 /// the skin, so results do not depend on when the list was built. L_i⁻¹ is summed as the
 /// symmetric matrix it is (one off-diagonal sum).
 #[allow(clippy::too_many_arguments)]
-#[inline(always)]
+// Kept out of line: inlined into the rayon closure, this row's code came out up to 15 % slower
+// in some builds than in others with the same source (measured on the dam break at 100).
+#[inline(never)]
 fn row_sums<M: Metric>(
     i: usize,
     n_fluid: usize,
