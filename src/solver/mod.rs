@@ -49,14 +49,14 @@ use crate::sph::neighbors::{
     Metric, NeighbourError, NeighbourList, OpenMetric, PeriodicMetric, SearchBox,
 };
 use crate::sph::particles::{ParticleSet, PermuteScratch};
-use crate::sph::rates::{fluid_rates, RateInputs};
+use crate::sph::rates::{fluid_rates, RateInputs, SupportInput};
 use crate::sph::renormalisation::Renormalisation;
 use crate::sph::shifting::{pack_shifting_fields, shift_displacements, SurfaceInputs};
 use crate::sph::visibility::{stand_in_loads, tag_across_midlines};
 use crate::sph::{eos, FluidParams};
 use passes::{relax, volume_constraint};
 use timestep::{stable_time_step, StepLimit};
-use workspace::{RkSum, StartState, Workspace};
+use workspace::{LoopFields, RkSum, StartState, Workspace};
 
 /// Everything the solver needs besides the particles.
 #[derive(Debug, Clone, PartialEq)]

@@ -20,30 +20,30 @@ impl Solver {
         let p = &self.particles;
         let w = &mut self.work;
         let nf = p.len();
-        w.all_pos[..nf].copy_from_slice(&p.pos);
+        w.combined.pos[..nf].copy_from_slice(&p.pos);
         match (&self.metric, b.moving) {
             // A moving solid may cross a periodic edge: its ghosts take part wrapped into the box.
             (MetricKind::Periodic(m), true) => {
-                for (x, g) in w.all_pos[nf..].iter_mut().zip(&b.pos) {
+                for (x, g) in w.combined.pos[nf..].iter_mut().zip(&b.pos) {
                     *x = m.wrap(*g);
                 }
             }
-            _ => w.all_pos[nf..].copy_from_slice(&b.pos),
+            _ => w.combined.pos[nf..].copy_from_slice(&b.pos),
         }
-        w.all_vel[..nf].copy_from_slice(&p.vel);
-        w.all_vel[nf..].copy_from_slice(&b.vel);
-        w.all_rho[..nf].copy_from_slice(&p.rho);
-        w.all_mass[..nf].copy_from_slice(&p.mass);
+        w.combined.vel[..nf].copy_from_slice(&p.vel);
+        w.combined.vel[nf..].copy_from_slice(&b.vel);
+        w.combined.rho[..nf].copy_from_slice(&p.rho);
+        w.combined.mass[..nf].copy_from_slice(&p.mass);
         // Part of the right-hand side's cost, and of the solids' share of it.
         self.stats.charge_rhs(t, |s| &mut s.ghost_seconds);
     }
 
     pub(super) fn ensure_list<M: Metric>(&mut self, metric: &M) {
-        let pos = if self.boundary.is_some() {
-            &self.work.all_pos
-        } else {
-            &self.particles.pos
-        };
+        let pos = self
+            .work
+            .combined
+            .or_fluid(LoopFields::of(&self.particles), self.boundary.is_some())
+            .pos;
         if !self.list.is_valid_for(pos, metric) {
             let t = Instant::now();
             self.list.build(pos, metric);
@@ -71,7 +71,7 @@ impl Solver {
         let tagged = tag_across_midlines(
             &mut self.list,
             self.particles.len(),
-            &self.work.all_pos,
+            &self.work.combined.pos,
             metric,
             &b.midlines,
             reach,
@@ -164,8 +164,8 @@ impl Solver {
             .unwrap_or_else(Vector::zeros);
         let (pf, pg) = work.pressure.split_at_mut(nf);
         let (_, vg) = work.volume.split_at_mut(nf);
-        let (_, mg) = work.all_mass.split_at_mut(nf);
-        let (_, rg) = work.all_rho.split_at_mut(nf);
+        let (_, mg) = work.combined.mass.split_at_mut(nf);
+        let (_, rg) = work.combined.rho.split_at_mut(nf);
         let (_, ghost_pairs) = ghost_pressure(
             fluid,
             kernel,
@@ -178,8 +178,8 @@ impl Solver {
                 Real::NEG_INFINITY
             },
             GhostInputs {
-                pos: &work.all_pos,
-                vel: &work.all_vel,
+                pos: &work.combined.pos,
+                vel: &work.combined.vel,
                 rho: &p.rho,
                 pressure: pf,
                 acc: &b.acc,
@@ -217,11 +217,9 @@ impl Solver {
             boundary,
             ..
         } = self;
-        let (pos, rho): (&[Vector], &[Real]) = if boundary.is_some() {
-            (&work.all_pos, &work.all_rho)
-        } else {
-            (&p.pos, &p.rho)
-        };
+        let LoopFields { pos, rho, .. } = work
+            .combined
+            .or_fluid(LoopFields::of(p), boundary.is_some());
         pack_geometry(&mut work.geometry, pos, &work.volume, rho);
         let pairs = renormalise_first(
             nf,
@@ -257,8 +255,8 @@ impl Solver {
             kernel,
             metric,
             list,
-            &work.all_pos,
-            &work.all_rho,
+            &work.combined.pos,
+            &work.combined.rho,
             &work.renorm.grad_rho,
             nf,
             &mut work.ghost_delta_rho,
@@ -281,11 +279,10 @@ impl Solver {
             boundary,
             ..
         } = self;
-        let pos: &[Vector] = if boundary.is_some() {
-            &work.all_pos
-        } else {
-            &p.pos
-        };
+        let pos = work
+            .combined
+            .or_fluid(LoopFields::of(p), boundary.is_some())
+            .pos;
         let n = free_surface::detect(
             kernel,
             metric,
@@ -326,11 +323,14 @@ impl Solver {
             ..
         } = self;
         let pipe = &config.pipeline;
-        let (pos, vel, rho): (&[Vector], &[Vector], &[Real]) = if boundary.is_some() {
-            (&work.all_pos, &work.all_vel, &work.all_rho)
-        } else {
-            (&p.pos, &p.vel, &p.rho)
+        // Field by field: the loop writes the fluid's rates while it reads these.
+        let fluid = LoopFields {
+            pos: &p.pos,
+            vel: &p.vel,
+            rho: &p.rho,
+            mass: &p.mass,
         };
+        let LoopFields { pos, vel, rho, .. } = work.combined.or_fluid(fluid, boundary.is_some());
         let (ghost_visc_vel, ghost_no_slip, ghost_acc, ghost_mirror): (
             &[Vector],
             &[bool],
@@ -361,8 +361,11 @@ impl Solver {
             ghost_delta_rho: &work.ghost_delta_rho,
             ghost_delta_grad: &work.ghost_delta_grad,
             ghost_pair_floor: ghost_floor,
-            support: renormalised.then_some(&work.support),
-            records: renormalised.then_some((&work.geometry[..], &work.motion[..])),
+            support: renormalised.then_some(SupportInput {
+                pairs: &work.support,
+                geometry: &work.geometry,
+                motion: &work.motion,
+            }),
         };
         let rate_pairs = fluid_rates(
             &config.fluid,
@@ -405,8 +408,8 @@ impl Solver {
                 .body_force
                 .unwrap_or_else(Vector::zeros);
             let inputs = GhostInputs {
-                pos: &work.all_pos,
-                vel: &work.all_vel,
+                pos: &work.combined.pos,
+                vel: &work.combined.vel,
                 rho: &p.rho,
                 pressure: &work.pressure,
                 acc: &b.acc,
@@ -478,11 +481,9 @@ impl Solver {
             normal: &work.surface_normal,
             class: &work.class,
         });
-        let (pos, rho, mass): (&[Vector], &[Real], &[Real]) = if boundary.is_some() {
-            (&work.all_pos, &work.all_rho, &work.all_mass)
-        } else {
-            (&p.pos, &p.rho, &p.mass)
-        };
+        let LoopFields { pos, rho, mass, .. } = work
+            .combined
+            .or_fluid(LoopFields::of(p), boundary.is_some());
         // The stage loops' records are spent: the shifting law weights by mass.
         pack_shifting_fields(&mut work.geometry, pos, mass, rho);
         let (pairs, hits) = shift_displacements(

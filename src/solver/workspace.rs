@@ -18,6 +18,54 @@ pub(super) struct RkSum {
     pub(super) rho: Real,
 }
 
+/// The fluid's positions, velocities, densities and masses with the ghosts' after them, one set
+/// of arrays for every neighbour loop of a scene with solids (copied each stage by
+/// `sync_combined`).
+#[derive(Debug, Default, Clone)]
+pub(super) struct Combined {
+    pub(super) pos: Vec<Vector>,
+    pub(super) vel: Vec<Vector>,
+    pub(super) rho: Vec<Real>,
+    pub(super) mass: Vec<Real>,
+}
+
+/// What the neighbour loops read of every particle, fluid first and then any ghosts.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct LoopFields<'a> {
+    pub(super) pos: &'a [Vector],
+    pub(super) vel: &'a [Vector],
+    pub(super) rho: &'a [Real],
+    pub(super) mass: &'a [Real],
+}
+
+impl<'a> LoopFields<'a> {
+    /// The fluid's own arrays.
+    pub(super) fn of(fluid: &'a ParticleSet) -> Self {
+        Self {
+            pos: &fluid.pos,
+            vel: &fluid.vel,
+            rho: &fluid.rho,
+            mass: &fluid.mass,
+        }
+    }
+}
+
+impl Combined {
+    /// The combined arrays where the scene has ghosts, else `fluid` (nothing follows it).
+    pub(super) fn or_fluid<'a>(&'a self, fluid: LoopFields<'a>, ghosts: bool) -> LoopFields<'a> {
+        if ghosts {
+            LoopFields {
+                pos: &self.pos,
+                vel: &self.vel,
+                rho: &self.rho,
+                mass: &self.mass,
+            }
+        } else {
+            fluid
+        }
+    }
+}
+
 /// Scratch buffers, sized once per particle count.
 #[derive(Debug, Default, Clone)]
 pub(super) struct Workspace {
@@ -33,11 +81,8 @@ pub(super) struct Workspace {
     pub(super) start: Vec<StartState>,
     pub(super) sum: Vec<RkSum>,
     pub(super) permute: PermuteScratch,
-    /// Fluid then ghosts (only with solids): positions, velocities, densities, masses.
-    pub(super) all_pos: Vec<Vector>,
-    pub(super) all_vel: Vec<Vector>,
-    pub(super) all_rho: Vec<Real>,
-    pub(super) all_mass: Vec<Real>,
+    /// Fluid then ghosts (only with solids).
+    pub(super) combined: Combined,
     /// Per ghost: ρ^δ_j and ⟨∇ρ⟩^δ_j of the δ-term across solids (with the gradient correction).
     pub(super) ghost_delta_rho: Vec<Real>,
     pub(super) ghost_delta_grad: Vec<Vector>,
@@ -77,10 +122,11 @@ impl Workspace {
         self.start.resize(n, StartState::default());
         self.sum.resize(n, RkSum::default());
         let all = if ghosts > 0 { total } else { 0 };
-        self.all_pos.resize(all, Vector::zeros());
-        self.all_vel.resize(all, Vector::zeros());
-        self.all_rho.resize(all, rho0);
-        self.all_mass.resize(all, ghost_mass);
+        let c = &mut self.combined;
+        c.pos.resize(all, Vector::zeros());
+        c.vel.resize(all, Vector::zeros());
+        c.rho.resize(all, rho0);
+        c.mass.resize(all, ghost_mass);
         self.ghost_delta_rho.resize(ghosts, rho0);
         self.ghost_delta_grad.resize(ghosts, Vector::zeros());
     }

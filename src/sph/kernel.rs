@@ -103,6 +103,22 @@ impl WendlandC2 {
 mod tests {
     use super::*;
 
+    /// The four-lane forms give the scalar values bit for bit, zero beyond the support included.
+    #[test]
+    fn lanes_match_the_scalar_kernel() {
+        let k = WendlandC2::new(0.05);
+        for r in [[0.0, 0.013, 0.05, 0.0999], [0.1, 0.2, 0.07, 1e-9]] {
+            let (w, f) = (
+                k.value_lanes(Lanes::new(r)),
+                k.neg_derivative_over_r_lanes(Lanes::new(r)),
+            );
+            for lane in 0..4 {
+                assert_eq!(w.to_array()[lane], k.value(r[lane]));
+                assert_eq!(f.to_array()[lane], k.neg_derivative_over_r(r[lane]));
+            }
+        }
+    }
+
     /// ∫ W dA = 1, by a fine polar quadrature.
     #[test]
     fn kernel_is_normalised() {

@@ -131,12 +131,6 @@ pub fn valid(len: usize) -> Lanes {
     lane.simd_lt(Lanes::splat(len as Real))
 }
 
-/// values[j] for the chunk's indices.
-#[inline(always)]
-pub fn gather(values: &[Real], j: [usize; WIDTH]) -> Lanes {
-    Lanes::new([values[j[0]], values[j[1]], values[j[2]], values[j[3]]])
-}
-
 /// vectors[j] for the chunk's indices.
 #[inline(always)]
 pub fn gather_vector(vectors: &[Vector], j: [usize; WIDTH]) -> LaneVector {
@@ -242,12 +236,6 @@ pub fn less(x: Lanes, y: Lanes) -> Lanes {
     x.simd_lt(y)
 }
 
-/// x ≥ y per lane, as a mask.
-#[inline(always)]
-pub fn at_least(x: Lanes, y: Lanes) -> Lanes {
-    x.simd_ge(y)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -257,9 +245,12 @@ mod tests {
         let v = [10.0, 11.0, 12.0, 13.0, 14.0];
         let j = chunk_indices(&[4, 1], 0);
         assert_eq!(j, [4, 1, 0, 0]);
-        assert_eq!(gather(&v, j).to_array(), [14.0, 11.0, 10.0, 10.0]);
         assert_eq!(
-            keep(valid(2), gather(&v, j)).to_array(),
+            Lanes::new(j.map(|k| v[k])).to_array(),
+            [14.0, 11.0, 10.0, 10.0]
+        );
+        assert_eq!(
+            keep(valid(2), Lanes::new(j.map(|k| v[k]))).to_array(),
             [14.0, 11.0, 0.0, 0.0]
         );
         assert_eq!(valid(4).to_bitmask(), 0b1111);

@@ -66,12 +66,22 @@ pub struct RateInputs<'a> {
     /// Lower bound of F_ij = p_i + p_j for fluid–ghost pairs: 2 p_b with a free surface (a solid
     /// never pulls fluid in; negative pressures there are the surface's truncation), −∞ otherwise.
     pub ghost_pair_floor: Real,
-    /// The fluid rows' pairs within the support with −W'/r, as this stage's renormalisation
-    /// found them (`None` where that pass does not run; the loop then tests the list itself).
-    pub support: Option<&'a SupportPairs>,
-    /// With `support`: every particle's (x, y, V, ρ) and (u_x, u_y, p, ·) of this stage, packed
-    /// ([`Record`]), which the fluid–fluid pairs read four at a time.
-    pub records: Option<(&'a [Record], &'a [Record])>,
+    /// This stage's pairs within the support and packed records, from the renormalisation pass
+    /// (`None` where that pass does not run; the loop then tests the list itself).
+    pub support: Option<SupportInput<'a>>,
+}
+
+/// What the renormalisation pass hands the main pass: the fluid rows' pairs within the support
+/// with −W'/r, and every particle's (x, y, V, ρ) and (u_x, u_y, p, ·) of this stage packed
+/// ([`Record`]), which the fluid–fluid pairs read four at a time.
+#[derive(Debug, Clone, Copy)]
+pub struct SupportInput<'a> {
+    /// The pairs within the support.
+    pub pairs: &'a SupportPairs,
+    /// (x, y, V, ρ) of every particle.
+    pub geometry: &'a [Record],
+    /// (u_x, u_y, p, ·) of every particle.
+    pub motion: &'a [Record],
 }
 
 /// How the δ-term enters a scene's rates loop: a compile-time parameter of [`rates_with`], so that
@@ -169,10 +179,12 @@ fn rates_with<M: Metric, const DELTA: u8, const VISC: bool>(
         ghost_delta_grad,
         ghost_pair_floor,
         support,
-        records,
     } = input;
-    let support = support.filter(|sp| sp.rows() == acc.len());
-    let records = records.filter(|(g, m)| g.len() == pos.len() && m.len() == pos.len());
+    let support = support.filter(|sp| {
+        sp.pairs.rows() == acc.len()
+            && sp.geometry.len() == pos.len()
+            && sp.motion.len() == pos.len()
+    });
     let inv_c0_sq = 1.0 / (fluid.c0 * fluid.c0);
 
     let nf = acc.len();
@@ -257,40 +269,32 @@ fn rates_with<M: Metric, const DELTA: u8, const VISC: bool>(
                     sums.visc += grad_w * (viscous_pi(u_visc, r_ji, r2, eps_h2) * v_j);
                 }
             };
-            if let Some(row) = support
+            if let Some((row, sp)) = support
                 .filter(|_| !list.is_restricted(i))
-                .map(|sp| sp.row(i))
+                .map(|sp| (sp.pairs.row(i), sp))
             {
-                // This stage's pairs within the support, from the renormalisation pass.
+                // This stage's pairs within the support, from the renormalisation pass: the
+                // fluid ones four at a time (sph::lanes), the ghosts after them one by one.
                 let (fluid_js, ghost_js) = row.index.split_at(row.fluid);
                 let (fluid_fs, ghost_fs) = row.neg_dw_over_r.split_at(row.fluid);
-                if let Some((geometry, motion)) = records {
-                    // Four fluid pairs at a time (sph::lanes), the ghosts after them one by one.
-                    let p_eff = if tic_i && p_i < 0.0 { -p_i } else { p_i };
-                    sums = fluid_pairs_lanes::<M, DELTA, VISC>(
-                        LanesRow {
-                            i,
-                            ri,
-                            ui,
-                            rho_i,
-                            p_eff,
-                            gi,
-                            index: fluid_js,
-                            neg_dw_over_r: fluid_fs,
-                        },
-                        metric,
-                        geometry,
-                        motion,
-                        grad_rho,
-                        eps_h2,
-                    );
-                } else {
-                    for (&j, &f) in fluid_js.iter().zip(fluid_fs) {
-                        let j = j as usize;
-                        let r_ji = metric.delta(pos[j], ri);
-                        fluid_pair(&mut sums, j, r_ji, r_ji.norm_squared(), f);
-                    }
-                }
+                let p_eff = if tic_i && p_i < 0.0 { -p_i } else { p_i };
+                sums = fluid_pairs_lanes::<M, DELTA, VISC>(
+                    LanesRow {
+                        i,
+                        ri,
+                        ui,
+                        rho_i,
+                        p_eff,
+                        gi,
+                        index: fluid_js,
+                        neg_dw_over_r: fluid_fs,
+                    },
+                    metric,
+                    sp.geometry,
+                    sp.motion,
+                    grad_rho,
+                    eps_h2,
+                );
                 for (&j, &f) in ghost_js.iter().zip(ghost_fs) {
                     let j = j as usize;
                     let r_ji = metric.delta(pos[j], ri);
@@ -477,7 +481,6 @@ mod tests {
             ghost_delta_grad: &[],
             ghost_pair_floor: Real::NEG_INFINITY,
             support: None,
-            records: None,
         }
     }
 
@@ -662,8 +665,11 @@ mod tests {
         };
         let (acc0, drho0, pairs0) = run(input);
         let (acc1, drho1, pairs1) = run(RateInputs {
-            support: Some(&support),
-            records: Some((&geometry, &motion)),
+            support: Some(SupportInput {
+                pairs: &support,
+                geometry: &geometry,
+                motion: &motion,
+            }),
             ..input
         });
         assert_eq!(pairs0, pairs1);
