@@ -112,9 +112,9 @@ mod tests {
                 k.value_lanes(Lanes::new(r)),
                 k.neg_derivative_over_r_lanes(Lanes::new(r)),
             );
-            for lane in 0..4 {
-                assert_eq!(w.to_array()[lane], k.value(r[lane]));
-                assert_eq!(f.to_array()[lane], k.neg_derivative_over_r(r[lane]));
+            for (lane, &r) in r.iter().enumerate() {
+                assert_eq!(w.to_array()[lane], k.value(r));
+                assert_eq!(f.to_array()[lane], k.neg_derivative_over_r(r));
             }
         }
     }
