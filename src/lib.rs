@@ -22,6 +22,7 @@
 //! ```
 
 pub mod body;
+pub mod fmi;
 pub mod math;
 pub mod report;
 pub mod scene;

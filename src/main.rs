@@ -141,6 +141,25 @@ enum Command {
     },
     /// List the built-in scenes and validation cases.
     Scenes,
+    /// Export a scene as an FMI 3.0 Co-Simulation FMU (the engine inside, no server needed) that
+    /// FMPy, OpenModelica, Simulink or an SSP tool loads.
+    Fmu {
+        /// A built-in scene's name or a scene file.
+        scene: String,
+        /// The FMU to write (FILE.fmu).
+        #[arg(long)]
+        out: std::path::PathBuf,
+        /// Scene override, key=value with a dotted key (repeatable), baked into the FMU's scene.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Particles across the scene's reference length (as `run --resolution`).
+        #[arg(long)]
+        resolution: Option<u32>,
+        /// The FMU's shared library (default: libsph_cosim_fmu.so beside this executable, as
+        /// `cargo build --release` puts it, or $SPH_COSIM_FMU_LIBRARY).
+        #[arg(long)]
+        library: Option<std::path::PathBuf>,
+    },
     /// The swimming demo: a PI controller holds a fish's speed by its frequency; summary and a PNG
     /// of the vorticity.
     Swim {
@@ -1250,6 +1269,13 @@ fn main() -> Result<()> {
             progress.finish();
             r
         }
+        Command::Fmu {
+            scene,
+            out,
+            set,
+            resolution,
+            library,
+        } => fmu(&scene, &out, set, resolution, library),
         Command::Scenes => {
             println!("built-in scenes:");
             for s in BUILTIN_SCENES {
@@ -1262,4 +1288,46 @@ fn main() -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// `fmu`: writes the scene's FMU and says what is in it.
+fn fmu(
+    scene: &str,
+    out: &std::path::Path,
+    mut set: Vec<String>,
+    resolution: Option<u32>,
+    library: Option<std::path::PathBuf>,
+) -> Result<()> {
+    use sph_cosim::fmi::package::{write_fmu, PLATFORM};
+    if out.extension().and_then(|e| e.to_str()) != Some("fmu") {
+        bail!("--out {}: an FMU's file name ends in .fmu", out.display());
+    }
+    if let Some(n) = resolution {
+        set.push(format!("resolution.particles={n}"));
+    }
+    let library =
+        match library.or_else(|| std::env::var_os("SPH_COSIM_FMU_LIBRARY").map(Into::into)) {
+            Some(path) => path,
+            None => std::env::current_exe()
+                .context("locating this executable")?
+                .with_file_name("libsph_cosim_fmu.so"),
+        };
+    let source = Scene::load_source(scene, &set)?;
+    let started = Instant::now();
+    let summary = write_fmu(&source, &library, out)?;
+    println!(
+        "fmu: wrote {} ({:.1} MB, FMI 3.0 Co-Simulation, {PLATFORM}) in {:.1} s",
+        out.display(),
+        summary.bytes as f64 / 1e6,
+        started.elapsed().as_secs_f64()
+    );
+    println!(
+        "  modelIdentifier {}, instantiationToken {}",
+        summary.model_identifier, summary.token
+    );
+    println!(
+        "  {} variables, {} fluid particles",
+        summary.variables, summary.particles
+    );
+    Ok(())
 }

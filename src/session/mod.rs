@@ -16,7 +16,7 @@ pub mod variables;
 
 pub use manager::{Limits, SessionManager};
 pub use simulation::{
-    BodyReport, FieldArrays, Simulation, StepDiagnostics, StepOutcome, StepStatus,
+    BodyReport, FieldArrays, HeldState, Simulation, StepDiagnostics, StepOutcome, StepStatus,
 };
 pub use variables::{Binding, Causality, Variable, VariableTable};
 

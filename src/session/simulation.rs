@@ -113,6 +113,10 @@ struct SavedState {
     values: Vec<Real>,
 }
 
+/// A state of a simulation held by its caller ([`Simulation::hold`]), e.g. an FMI FMU state.
+#[derive(Debug, Clone)]
+pub struct HeldState(SavedState);
+
 /// A scene running as a co-simulation unit.
 #[derive(Debug)]
 pub struct Simulation {
@@ -448,13 +452,7 @@ impl Simulation {
         }
         let id = self.next_state;
         self.next_state += 1;
-        self.saved.insert(
-            id,
-            SavedState {
-                solver: self.solver.state(),
-                values: self.values.clone(),
-            },
-        );
+        self.saved.insert(id, self.hold().0);
         Ok(format!("state-{id}"))
     }
 
@@ -500,6 +498,122 @@ impl Simulation {
         let key = self.saved_key(state_id)?;
         self.saved.remove(&key);
         Ok(self.saved.len())
+    }
+
+    /// The whole state, held outside the simulation (FMI's fmi3GetFMUState): the solver's state and
+    /// every variable's value. [`Self::put_back_held`] returns to it; it counts against no limit.
+    pub fn hold(&self) -> HeldState {
+        HeldState(SavedState {
+            solver: self.solver.state(),
+            values: self.values.clone(),
+        })
+    }
+
+    /// Returns to a state made by [`Self::hold`] on a simulation of the same scene with the same
+    /// fixed parameters (FAILED_PRECONDITION otherwise, the simulation unchanged): as
+    /// [`Self::restore`], bit for bit. Returns the time.
+    pub fn put_back_held(&mut self, held: &HeldState) -> Result<Real, SessionError> {
+        let saved = &held.0;
+        if saved.values.len() != self.values.len()
+            || saved.solver.particles.len() != self.fluid_particles()
+        {
+            return Err(SessionError::FailedPrecondition(
+                "the held state belongs to another scene".to_string(),
+            ));
+        }
+        self.check_fixed_parameters(&saved.values)?;
+        self.solver
+            .restore(&saved.solver)
+            .map_err(|e| SessionError::Internal(format!("put back: {e}")))?;
+        self.values.clone_from(&saved.values);
+        self.apply_all();
+        self.refresh_outputs();
+        self.broken = None;
+        Ok(self.time())
+    }
+
+    /// A held state as the versioned bytes of [`Self::export`] (FMI's fmi3SerializeFMUState).
+    pub fn export_held(&self, held: &HeldState) -> Vec<u8> {
+        let values = self
+            .variables
+            .all()
+            .iter()
+            .filter(|v| v.causality != Causality::Output)
+            .filter_map(|v| {
+                let x = held.0.values.get(v.value_reference as usize)?;
+                Some((v.value_reference, *x))
+            })
+            .collect();
+        snapshot::encode(&ExportedState {
+            producer: format!("{} {}", env!("CARGO_PKG_NAME"), env!("CARGO_PKG_VERSION")),
+            scene: self.source.clone(),
+            values,
+            solver: held.0.solver.clone(),
+        })
+    }
+
+    /// Returns in place to bytes made by [`Self::export`] of a simulation of the same scene text
+    /// with the same fixed parameters, without rebuilding the scene: the same state as
+    /// [`Self::import`] makes, bit for bit. FAILED_PRECONDITION (nothing changed) where the scene or
+    /// a fixed parameter differs, so that the caller can [`Self::import`] instead; INVALID_ARGUMENT
+    /// for bytes that are not a state. Returns the time.
+    pub fn restore_exported(&mut self, bytes: &[u8]) -> Result<Real, SessionError> {
+        let state = snapshot::decode(bytes)
+            .map_err(|e| SessionError::InvalidArgument(format!("state: {e}")))?;
+        if state.scene != self.source {
+            return Err(SessionError::FailedPrecondition(
+                "state: made from another scene text".to_string(),
+            ));
+        }
+        if state.solver.particles.len() != self.fluid_particles() {
+            return Err(SessionError::FailedPrecondition(format!(
+                "state: holds {} particles but this simulation has {}",
+                state.solver.particles.len(),
+                self.fluid_particles()
+            )));
+        }
+        let mut values = self.initial.values.clone();
+        for &(vr, x) in &state.values {
+            let v = self.variables.get(vr).ok_or_else(|| {
+                SessionError::InvalidArgument(format!(
+                    "state: value reference {vr} is not a variable of its scene"
+                ))
+            })?;
+            if v.causality == Causality::Output {
+                return Err(SessionError::InvalidArgument(format!(
+                    "state: holds a value for the output `{}`",
+                    v.name
+                )));
+            }
+            values[vr as usize] = x;
+        }
+        self.check_fixed_parameters(&values)?;
+        self.solver
+            .restore(&state.solver)
+            .map_err(|e| SessionError::InvalidArgument(format!("state: {e}")))?;
+        self.values = values;
+        self.apply_all();
+        self.refresh_outputs();
+        self.broken = None;
+        Ok(self.time())
+    }
+
+    /// FAILED_PRECONDITION where `values` holds a fixed (not tunable) parameter that differs, bit for
+    /// bit, from this simulation's: such a state needs a simulation built with it.
+    fn check_fixed_parameters(&self, values: &[Real]) -> Result<(), SessionError> {
+        for v in self.variables.all() {
+            let k = v.value_reference as usize;
+            if v.causality == Causality::Parameter
+                && !v.tunable
+                && values.get(k).map(|x| x.to_bits()) != self.values.get(k).map(|x| x.to_bits())
+            {
+                return Err(SessionError::FailedPrecondition(format!(
+                    "the state has another value of the fixed parameter `{}`",
+                    v.name
+                )));
+            }
+        }
+        Ok(())
     }
 
     /// Puts the session back to the state `new` made (FMI's fmi3Reset): the solver's state and
