@@ -2,8 +2,8 @@
 # Every test of the project: formatting, lints, unit tests, integration tests (release build: the
 # validation cases run at the resolutions their acceptance names), doc tests, then the Python client
 # (installed with pip into a virtual environment under target/, its pytest suite run against the
-# real `sph-cosim serve`). Ends with one line "tests: N passed, M failed" totalled over every Rust
-# test binary and pytest.
+# real `sph-cosim serve`, and FMPy driving the FMUs of `sph-cosim fmu`). Ends with one line
+# "tests: N passed, M failed" totalled over every Rust test binary and pytest.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 log=$(mktemp)
@@ -15,6 +15,8 @@ echo "== cargo clippy (release, all targets, -D warnings)"
 cargo clippy --release --all-targets -- -D warnings
 echo "== benchmarks compile"
 cargo bench --no-run --quiet
+echo "== cargo build (release: the binary and the FMU library libsph_cosim_fmu.so that \`sph-cosim fmu\` packs)"
+cargo build --release --workspace --quiet
 echo "== cargo test (release: unit, integration, validation, doc tests)"
 cargo test --release -- --nocapture 2>&1 | tee -a "$log"
 

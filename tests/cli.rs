@@ -983,3 +983,88 @@ fn run_checkpoint_and_resume() {
     assert!(stderr(&o).contains("--resume"), "{}", stderr(&o));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `fmu` packs modelDescription.xml, the library under binaries/x86_64-linux/<modelIdentifier>.so
+/// and the scene (overrides applied) under resources/, and refuses a wrong name or a missing
+/// library with a message that says what to do. (FMPy loads and drives the real FMUs in the
+/// Python suite.)
+#[test]
+fn fmu_packs_the_description_the_library_and_the_scene() {
+    use std::io::Read;
+    let dir = scratch_dir("fmu-cli");
+    let out = dir.join("tgv.fmu");
+    let library = env!("CARGO_BIN_EXE_sph-cosim");
+    let o = sph(&[
+        "fmu",
+        "taylor_green",
+        "--out",
+        out.to_str().unwrap(),
+        "--resolution",
+        "12",
+        "--library",
+        library,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stdout(&o).contains("sph_cosim_taylor_green"),
+        "{}",
+        stdout(&o)
+    );
+    let mut zip = zip::ZipArchive::new(std::fs::File::open(&out).unwrap()).unwrap();
+    let mut names: Vec<String> = zip.file_names().map(|n| n.unwrap().into_owned()).collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            "binaries/x86_64-linux/sph_cosim_taylor_green.so",
+            "modelDescription.xml",
+            "resources/scene.toml",
+        ]
+    );
+    let mut read = |name: &str| {
+        let mut bytes = Vec::new();
+        zip.by_name(name).unwrap().read_to_end(&mut bytes).unwrap();
+        bytes
+    };
+    assert_eq!(
+        read("binaries/x86_64-linux/sph_cosim_taylor_green.so"),
+        std::fs::read(library).unwrap()
+    );
+    let scene = String::from_utf8(read("resources/scene.toml")).unwrap();
+    assert!(scene.contains("particles = 12"), "{scene}");
+    let md = String::from_utf8(read("modelDescription.xml")).unwrap();
+    assert!(md.contains(r#"fmiVersion="3.0""#), "{md}");
+    assert!(
+        md.contains(&format!(
+            r#"instantiationToken="{}""#,
+            sph_cosim::fmi::instantiation_token(&scene)
+        )),
+        "{md}"
+    );
+
+    let o = sph(&[
+        "fmu",
+        "taylor_green",
+        "--out",
+        dir.join("x.zip").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains(".fmu"), "{}", stderr(&o));
+    let o = sph(&[
+        "fmu",
+        "taylor_green",
+        "--out",
+        dir.join("y.fmu").to_str().unwrap(),
+        "--library",
+        dir.join("missing.so").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("cargo build --release -p sph-cosim-fmu"),
+        "{}",
+        stderr(&o)
+    );
+    let o = sph(&["fmu", "no_such_scene", "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success());
+    std::fs::remove_dir_all(&dir).ok();
+}

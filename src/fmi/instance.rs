@@ -52,7 +52,7 @@ impl Mode {
 #[derive(Debug, Clone)]
 pub enum FmuState {
     /// From [`FmuInstance::get_state`].
-    Held(HeldState),
+    Held(Box<HeldState>),
     /// From [`FmuInstance::deserialize`]: bytes in the `ExportState` format.
     Serialized(Vec<u8>),
 }
@@ -347,7 +347,7 @@ impl FmuInstance {
 
     /// `fmi3GetFMUState`.
     pub fn get_state(&mut self) -> Result<FmuState, FmiError> {
-        Ok(FmuState::Held(self.engine()?.hold()))
+        Ok(FmuState::Held(Box::new(self.engine()?.hold())))
     }
 
     /// `fmi3SetFMUState`: the instance continues from `state` bit for bit. A state of the same fixed

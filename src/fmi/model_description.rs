@@ -133,7 +133,7 @@ pub fn model_description(sim: &Simulation, token: &str) -> Result<String, FmiErr
     let mut w = Writer::new_with_indent(Vec::new(), b' ', 2);
     let xml = |e: quick_xml::Error| FmiError::error(format!("writing modelDescription.xml: {e}"));
     w.write_event(Event::Decl(BytesDecl::new("1.0", Some("UTF-8"), None)))
-        .map_err(|e| xml(e.into()))?;
+        .map_err(xml)?;
     w.create_element("fmiModelDescription")
         .with_attributes([
             ("fmiVersion", FMI_VERSION),
