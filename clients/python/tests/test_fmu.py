@@ -197,6 +197,27 @@ def test_fmu_state_replays_bit_for_bit_in_place_and_in_a_fresh_instance(slave: C
     b.fmu.freeFMUState(restored)
 
 
+def test_a_state_moves_between_a_server_session_and_the_fmu(slave: Callable[..., Slave], client: Client) -> None:
+    a = slave("taylor_green").start()
+    with client.init(scene="taylor_green", overrides=TINY) as s:
+        s.step(0.01, inputs={"force_x": 1.0})
+        state = a.fmu.deserializeFMUState(s.export_state())
+        a.fmu.setFMUState(state)
+        a.time = s.time
+        assert a.get(["force_x", "time"]) == [1.0, s.time]
+        r = s.step(0.02)
+        assert a.step(0.02) == [r.outputs[k] for k in a.outputs]
+        back = a.fmu.getFMUState()
+        blob = a.fmu.serializeFMUState(back)
+        a.fmu.freeFMUState(back)
+        a.fmu.freeFMUState(state)
+    with client.import_state(blob) as moved:
+        assert moved.time == a.time
+        r = moved.step(0.01, inputs={"force_x": -2.0})
+        a.set(force_x=-2.0)
+        assert a.step(0.01) == [r.outputs[k] for k in a.outputs]
+
+
 def test_bad_values_and_guard_trips_give_the_standard_status_and_the_instance_steps_on(
     slave: Callable[..., Slave],
 ) -> None:
