@@ -289,7 +289,17 @@ impl FmuInstance {
                     self.sim = None;
                 }
                 if let Some(sim) = &mut self.sim {
-                    sim.set(&pairs)?;
+                    // Fixed parameters reach here only unchanged: the built simulation has them.
+                    let live: Vec<(u32, Real)> = pairs
+                        .iter()
+                        .copied()
+                        .filter(|&(vr, _)| {
+                            self.variables
+                                .get(vr)
+                                .is_some_and(|v| v.causality != Causality::Parameter || v.tunable)
+                        })
+                        .collect();
+                    sim.set(&live)?;
                 }
                 for (vr, x) in pairs {
                     self.pending[vr as usize] = x;
@@ -506,6 +516,70 @@ mod tests {
         let mut x = [0.0];
         i.get_float64(&[nu], &mut x).unwrap();
         assert_eq!(x[0], 0.02);
+    }
+
+    #[test]
+    fn writes_in_initialization_mode_reach_a_simulation_built_early() {
+        let source =
+            Scene::load_source("fish_control", &["resolution.particles=8".to_string()]).unwrap();
+        let mut i = FmuInstance::from_source("fish", &source).unwrap();
+        i.enter_initialization_mode(0.0).unwrap();
+        let (x, f) = (vr(&i, "fish.x"), vr(&i, "fish.frequency"));
+        let mut v = [0.0];
+        i.get_float64(&[x], &mut v).unwrap();
+        assert!(
+            i.simulation().is_some(),
+            "reading an output builds the simulation"
+        );
+        i.set_float64(&[f], &[1.2]).unwrap();
+        i.exit_initialization_mode().unwrap();
+        i.get_float64(&[f], &mut v).unwrap();
+        assert_eq!(v[0], 1.2);
+    }
+
+    #[test]
+    fn a_fixed_parameter_rebuilds_before_initialization_and_travels_with_a_state() {
+        let tgv =
+            Scene::load_source("taylor_green", &["resolution.particles=12".to_string()]).unwrap();
+        let source = tgv.replacen("tunable = true", "tunable = false", 1);
+        assert_ne!(source, tgv, "nu made a fixed parameter");
+        let mut a = FmuInstance::from_source("a", &source).unwrap();
+        let nu = vr(&a, "nu");
+        a.enter_initialization_mode(0.0).unwrap();
+        let mut v = [0.0];
+        a.get_float64(&[vr(&a, "kinetic_energy")], &mut v).unwrap();
+        a.set_float64(&[nu], &[0.01]).unwrap();
+        assert!(
+            a.simulation().is_some(),
+            "the same value keeps the simulation"
+        );
+        a.set_float64(&[nu], &[0.03]).unwrap();
+        assert!(a.simulation().is_none(), "another value rebuilds it");
+        a.exit_initialization_mode().unwrap();
+        assert!(a.set_float64(&[nu], &[0.02]).is_err(), "fixed in Step Mode");
+        a.do_step(0.0, 0.01).unwrap();
+        let state = a.get_state().unwrap();
+        let expected = {
+            a.do_step(0.01, 0.01).unwrap();
+            outputs(&mut a)
+        };
+        // An instance with the start value of nu takes the state with its nu (rebuilt).
+        let mut b = FmuInstance::from_source("b", &source).unwrap();
+        b.enter_initialization_mode(0.0).unwrap();
+        b.exit_initialization_mode().unwrap();
+        b.set_state(&FmuState::Serialized(a.serialize(&state).unwrap()))
+            .unwrap();
+        b.get_float64(&[nu], &mut v).unwrap();
+        assert_eq!(v[0], 0.03);
+        b.do_step(0.01, 0.01).unwrap();
+        assert_eq!(outputs(&mut b), expected);
+        // And a held state of nu = 0.03 put back on an instance of nu = 0.01 is rebuilt too.
+        let mut c = FmuInstance::from_source("c", &source).unwrap();
+        c.enter_initialization_mode(0.0).unwrap();
+        c.exit_initialization_mode().unwrap();
+        c.set_state(&state).unwrap();
+        c.do_step(0.01, 0.01).unwrap();
+        assert_eq!(outputs(&mut c), expected);
     }
 
     #[test]
