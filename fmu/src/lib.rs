@@ -361,106 +361,57 @@ fn no_variables_of(type_name: &str, call: &str, n: usize) -> Result<FmiStatus, F
     )))
 }
 
-macro_rules! typed_access {
-    ($($get:ident $set:ident $t:ty, $type_name:literal;)*) => {$(
-        #[doc = concat!("`", stringify!($get), "`: this FMU has no ", $type_name, " variables.")]
+/// Entry points that refuse: each answers `$answer(call name)` for a live instance.
+macro_rules! refusing {
+    ($($doc:expr, $name:ident($($arg:ident: $t:ty),*) => $answer:expr;)*) => {$(
+        #[doc = $doc]
         #[no_mangle]
-        pub unsafe extern "C" fn $get(
-            instance: *mut c_void,
-            _value_references: *const Fmi3ValueReference,
-            n_value_references: usize,
-            _values: *mut $t,
-            _n_values: usize,
-        ) -> Fmi3Status {
-            with_instance(instance, stringify!($get), |_| {
-                no_variables_of($type_name, stringify!($get), n_value_references)
-            })
-        }
-
-        #[doc = concat!("`", stringify!($set), "`: this FMU has no ", $type_name, " variables.")]
-        #[no_mangle]
-        pub unsafe extern "C" fn $set(
-            instance: *mut c_void,
-            _value_references: *const Fmi3ValueReference,
-            n_value_references: usize,
-            _values: *const $t,
-            _n_values: usize,
-        ) -> Fmi3Status {
-            with_instance(instance, stringify!($set), |_| {
-                no_variables_of($type_name, stringify!($set), n_value_references)
-            })
+        pub unsafe extern "C" fn $name(instance: *mut c_void $(, $arg: $t)*) -> Fmi3Status {
+            $(let _ = &$arg;)*
+            with_instance(instance, stringify!($name), |_| ($answer)(stringify!($name)))
         }
     )*};
 }
 
-typed_access! {
-    fmi3GetFloat32 fmi3SetFloat32 f32, "Float32";
-    fmi3GetInt8 fmi3SetInt8 i8, "Int8";
-    fmi3GetUInt8 fmi3SetUInt8 u8, "UInt8";
-    fmi3GetInt16 fmi3SetInt16 i16, "Int16";
-    fmi3GetUInt16 fmi3SetUInt16 u16, "UInt16";
-    fmi3GetInt32 fmi3SetInt32 i32, "Int32";
-    fmi3GetUInt32 fmi3SetUInt32 u32, "UInt32";
-    fmi3GetInt64 fmi3SetInt64 i64, "Int64";
-    fmi3GetUInt64 fmi3SetUInt64 u64, "UInt64";
-    fmi3GetBoolean fmi3SetBoolean bool, "Boolean";
-    fmi3GetString fmi3SetString *const c_char, "String";
+/// The getters and setters of the variable types this FMU has none of: `fmi3OK` for an empty
+/// request, `fmi3Error` otherwise.
+macro_rules! no_variables {
+    ($($name:ident($($arg:ident: $t:ty),*) => $type_name:literal;)*) => {
+        refusing! {$(
+            concat!("`", stringify!($name), "`: this FMU has no ", $type_name, " variables."),
+            $name(_value_references: *const Fmi3ValueReference, n_value_references: usize $(, $arg: $t)*)
+                => |call| no_variables_of($type_name, call, n_value_references);
+        )*}
+    };
 }
 
-/// `fmi3GetBinary`: this FMU has no Binary variables.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetBinary(
-    instance: *mut c_void,
-    _value_references: *const Fmi3ValueReference,
-    n_value_references: usize,
-    _value_sizes: *mut usize,
-    _values: *mut *const u8,
-    _n_values: usize,
-) -> Fmi3Status {
-    with_instance(instance, "fmi3GetBinary", |_| {
-        no_variables_of("Binary", "fmi3GetBinary", n_value_references)
-    })
-}
-
-/// `fmi3SetBinary`: this FMU has no Binary variables.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3SetBinary(
-    instance: *mut c_void,
-    _value_references: *const Fmi3ValueReference,
-    n_value_references: usize,
-    _value_sizes: *const usize,
-    _values: *const *const u8,
-    _n_values: usize,
-) -> Fmi3Status {
-    with_instance(instance, "fmi3SetBinary", |_| {
-        no_variables_of("Binary", "fmi3SetBinary", n_value_references)
-    })
-}
-
-/// `fmi3GetClock`: this FMU has no clocks.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetClock(
-    instance: *mut c_void,
-    _value_references: *const Fmi3ValueReference,
-    n_value_references: usize,
-    _values: *mut bool,
-) -> Fmi3Status {
-    with_instance(instance, "fmi3GetClock", |_| {
-        no_variables_of("Clock", "fmi3GetClock", n_value_references)
-    })
-}
-
-/// `fmi3SetClock`: this FMU has no clocks.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3SetClock(
-    instance: *mut c_void,
-    _value_references: *const Fmi3ValueReference,
-    n_value_references: usize,
-    _values: *const bool,
-) -> Fmi3Status {
-    with_instance(instance, "fmi3SetClock", |_| {
-        no_variables_of("Clock", "fmi3SetClock", n_value_references)
-    })
+no_variables! {
+    fmi3GetFloat32(values: *mut f32, n_values: usize) => "Float32";
+    fmi3SetFloat32(values: *const f32, n_values: usize) => "Float32";
+    fmi3GetInt8(values: *mut i8, n_values: usize) => "Int8";
+    fmi3SetInt8(values: *const i8, n_values: usize) => "Int8";
+    fmi3GetUInt8(values: *mut u8, n_values: usize) => "UInt8";
+    fmi3SetUInt8(values: *const u8, n_values: usize) => "UInt8";
+    fmi3GetInt16(values: *mut i16, n_values: usize) => "Int16";
+    fmi3SetInt16(values: *const i16, n_values: usize) => "Int16";
+    fmi3GetUInt16(values: *mut u16, n_values: usize) => "UInt16";
+    fmi3SetUInt16(values: *const u16, n_values: usize) => "UInt16";
+    fmi3GetInt32(values: *mut i32, n_values: usize) => "Int32";
+    fmi3SetInt32(values: *const i32, n_values: usize) => "Int32";
+    fmi3GetUInt32(values: *mut u32, n_values: usize) => "UInt32";
+    fmi3SetUInt32(values: *const u32, n_values: usize) => "UInt32";
+    fmi3GetInt64(values: *mut i64, n_values: usize) => "Int64";
+    fmi3SetInt64(values: *const i64, n_values: usize) => "Int64";
+    fmi3GetUInt64(values: *mut u64, n_values: usize) => "UInt64";
+    fmi3SetUInt64(values: *const u64, n_values: usize) => "UInt64";
+    fmi3GetBoolean(values: *mut bool, n_values: usize) => "Boolean";
+    fmi3SetBoolean(values: *const bool, n_values: usize) => "Boolean";
+    fmi3GetString(values: *mut *const c_char, n_values: usize) => "String";
+    fmi3SetString(values: *const *const c_char, n_values: usize) => "String";
+    fmi3GetBinary(value_sizes: *mut usize, values: *mut *const u8, n_values: usize) => "Binary";
+    fmi3SetBinary(value_sizes: *const usize, values: *const *const u8, n_values: usize) => "Binary";
+    fmi3GetClock(values: *mut bool) => "Clock";
+    fmi3SetClock(values: *const bool) => "Clock";
 }
 
 // ---- Co-Simulation: the communication step ----
@@ -642,15 +593,14 @@ fn not_offered(call: &str, what: &str) -> Result<FmiStatus, FmiError> {
     )))
 }
 
+/// The entry points of what this FMU does not offer.
 macro_rules! not_offered {
-    ($($name:ident($($arg:ident: $t:ty),*) => $what:literal;)*) => {$(
-        #[doc = concat!("`", stringify!($name), "`: not offered (", $what, ").")]
-        #[no_mangle]
-        pub unsafe extern "C" fn $name(instance: *mut c_void $(, $arg: $t)*) -> Fmi3Status {
-            $(let _ = $arg;)*
-            with_instance(instance, stringify!($name), |_| not_offered(stringify!($name), $what))
-        }
-    )*};
+    ($($name:ident($($arg:ident: $t:ty),*) => $what:literal;)*) => {
+        refusing! {$(
+            concat!("`", stringify!($name), "`: not offered (", $what, ")."),
+            $name($($arg: $t),*) => |call| not_offered(call, $what);
+        )*}
+    };
 }
 
 not_offered! {

@@ -487,10 +487,16 @@ impl Simulation {
             .restore(&saved.solver)
             .map_err(|e| SessionError::Internal(format!("{what}: {e}")))?;
         self.values.clone_from(&saved.values);
+        Ok(self.settle_after_put_back())
+    }
+
+    /// After the solver's state and the values were put back: the variables applied, the outputs
+    /// refreshed, a broken session usable again. Returns the time.
+    fn settle_after_put_back(&mut self) -> Real {
         self.apply_all();
         self.refresh_outputs();
         self.broken = None;
-        Ok(self.time())
+        self.time()
     }
 
     /// Frees a state saved on this session; returns how many it still holds.
@@ -526,10 +532,7 @@ impl Simulation {
             .restore(&saved.solver)
             .map_err(|e| SessionError::Internal(format!("put back: {e}")))?;
         self.values.clone_from(&saved.values);
-        self.apply_all();
-        self.refresh_outputs();
-        self.broken = None;
-        Ok(self.time())
+        Ok(self.settle_after_put_back())
     }
 
     /// A held state as the versioned bytes of [`Self::export`] (FMI's fmi3SerializeFMUState).
@@ -592,10 +595,7 @@ impl Simulation {
             .restore(&state.solver)
             .map_err(|e| SessionError::InvalidArgument(format!("state: {e}")))?;
         self.values = values;
-        self.apply_all();
-        self.refresh_outputs();
-        self.broken = None;
-        Ok(self.time())
+        Ok(self.settle_after_put_back())
     }
 
     /// FAILED_PRECONDITION where `values` holds a fixed (not tunable) parameter that differs, bit for
