@@ -1127,3 +1127,122 @@ async fn render_returns_the_vorticity_frame() {
     assert_eq!(e.code(), Code::NotFound);
     server.stop().await;
 }
+
+/// `StepMany`: entries for four sessions (different inputs, one that trips a guard) plus a missing
+/// session, a repeated one and a wrong current time. Every entry answers as
+/// `Step` would: the steps that ran equal, bit for bit, the same steps made one by one with `Step`
+/// on twin sessions; the refused entries carry Step's codes and leave their sessions unchanged; the
+/// DISCARD rolls back only its own session.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn step_many_answers_each_entry_as_step_would() {
+    let server = TestServer::start(ServerOptions::default()).await;
+    let mut c = server.client().await;
+    let mut batch = Vec::new();
+    let mut single = Vec::new();
+    for _ in 0..4 {
+        batch.push(init(&mut c, tiny_tgv()).await);
+        single.push(init(&mut c, tiny_tgv()).await);
+    }
+    let spare = init(&mut c, tiny_tgv()).await;
+    let h = batch[0].init.suggested_step;
+    let (fx, c0) = (batch[0].vr("force_x"), batch[0].vr("c0"));
+    // The fourth pair trips the |u| < c0 guard.
+    for s in [&batch[3], &single[3]] {
+        c.set_variables(set_req(s, &[(c0, 0.5)])).await.unwrap();
+    }
+    let inputs = [vec![], vec![(fx, 1.5)], vec![(fx, -2.0)], vec![(fx, 3.0)]];
+    let mut t = 0.0;
+    for round in 0..3 {
+        let mut steps: Vec<proto::StepRequest> = batch
+            .iter()
+            .zip(&inputs)
+            .map(|(s, i)| {
+                step_req(
+                    s,
+                    if round > 0 && s.id == batch[3].id {
+                        0.0
+                    } else {
+                        t
+                    },
+                    h,
+                    i,
+                )
+            })
+            .collect();
+        steps.push(proto::StepRequest {
+            session_id: "no-such-session".into(),
+            current_time: 0.0,
+            step_size: h,
+            inputs: vec![],
+        });
+        steps.push(step_req(&batch[0], t, h, &[]));
+        steps.push(step_req(&spare, 1.0, h, &[]));
+        steps.push(step_req(&spare, 0.0, -h, &[]));
+        let reply = c
+            .step_many(proto::StepManyRequest { steps })
+            .await
+            .unwrap()
+            .into_inner()
+            .results;
+        assert_eq!(reply.len(), 8);
+        for k in 0..4 {
+            let one = c
+                .step(step_req(
+                    &single[k],
+                    if round > 0 && k == 3 { 0.0 } else { t },
+                    h,
+                    &inputs[k],
+                ))
+                .await
+                .unwrap()
+                .into_inner();
+            let many = reply[k].step.clone().unwrap();
+            assert_eq!(reply[k].code, Code::Ok as i32, "{}", reply[k].error);
+            let status = if k == 3 {
+                StepStatus::Discard
+            } else {
+                StepStatus::Ok
+            };
+            assert_eq!(many.status, status as i32, "{}", many.message);
+            assert_eq!(many.status, one.status);
+            assert_eq!(many.time.to_bits(), one.time.to_bits());
+            let bits = |r: &proto::StepResponse| {
+                r.outputs
+                    .iter()
+                    .map(|v| (v.value_reference, v.value.to_bits()))
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(bits(&many), bits(&one), "round {round}, session {k}");
+        }
+        assert_eq!(reply[4].code, Code::NotFound as i32, "{}", reply[4].error);
+        assert_eq!(reply[5].code, Code::InvalidArgument as i32);
+        assert!(
+            reply[5].error.contains("earlier entry"),
+            "{}",
+            reply[5].error
+        );
+        assert_eq!(
+            reply[6].code,
+            Code::FailedPrecondition as i32,
+            "{}",
+            reply[6].error
+        );
+        assert!(reply[6].step.is_none());
+        // The spare's second entry is refused as a repeat before its step size is looked at.
+        assert_eq!(
+            reply[7].code,
+            Code::InvalidArgument as i32,
+            "{}",
+            reply[7].error
+        );
+        t += h;
+    }
+    let r = c
+        .step_many(proto::StepManyRequest {
+            steps: (0..65).map(|_| step_req(&batch[0], t, h, &[])).collect(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(r.code(), Code::ResourceExhausted);
+    server.stop().await;
+}

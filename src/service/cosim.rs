@@ -99,6 +99,65 @@ fn panic_text(p: &Box<dyn std::any::Any + Send>) -> String {
         .unwrap_or_else(|| "panic".into())
 }
 
+/// One communication step of `sim` as `Step` answers it (shared by `Step` and `StepMany`): the
+/// outcome with the outputs and bodies, DISCARD with the diagnostic (logged under `log`'s session
+/// id), or ERROR after a panic inside the step (the session is then marked unusable).
+fn communication_step(
+    sim: &mut Simulation,
+    r: &proto::StepRequest,
+    inputs: &[(u32, crate::math::Real)],
+    max_substeps: u64,
+    cancelled: &(dyn Fn() -> bool + Sync),
+    log: Option<&str>,
+) -> Result<proto::StepResponse, SessionError> {
+    if cancelled() {
+        return Err(SessionError::Cancelled(
+            "the server is shutting down or the caller went away".into(),
+        ));
+    }
+    let run = std::panic::catch_unwind(AssertUnwindSafe(|| {
+        sim.step(r.current_time, r.step_size, inputs, max_substeps, cancelled)
+    }));
+    let outcome = match run {
+        Ok(result) => result?,
+        Err(panic) => {
+            let why = panic_text(&panic);
+            sim.mark_broken(why.clone());
+            return Ok(proto::StepResponse {
+                status: proto::StepStatus::Error as i32,
+                message: format!(
+                    "internal error inside the step ({why}); the session is unusable, terminate it"
+                ),
+                time: sim.time(),
+                ..Default::default()
+            });
+        }
+    };
+    let status = match outcome.status {
+        StepStatus::Ok => proto::StepStatus::Ok,
+        StepStatus::Discard => {
+            if let Some(id) = log {
+                eprintln!("session {id}: DISCARD: {}", outcome.message);
+            }
+            proto::StepStatus::Discard
+        }
+    };
+    Ok(proto::StepResponse {
+        status: status as i32,
+        message: outcome.message,
+        time: sim.time(),
+        outputs: convert::values(&sim.outputs()),
+        bodies: sim
+            .body_reports()
+            .iter()
+            .map(convert::body_forces)
+            .collect(),
+        substeps: outcome.substeps,
+        wall_seconds: outcome.wall_seconds,
+        diagnostics: Some(convert::diagnostics(&outcome.diagnostics)),
+    })
+}
+
 type FieldStream =
     Pin<Box<dyn tokio_stream::Stream<Item = Result<proto::FieldChunk, Status>> + Send + 'static>>;
 
@@ -189,52 +248,93 @@ impl CoSimulation for CoSimService {
         let id = r.session_id.clone();
         let id_for_log = id.clone();
         let log = self.log;
-        let reply = self.on_session(&id, move |sim| {
-            if shutting_down.load(Ordering::Relaxed) {
-                return Err(SessionError::Cancelled("the server is shutting down".into()));
-            }
+        let reply = self
+            .on_session(&id, move |sim| {
+                let cancelled =
+                    || cancel.load(Ordering::Relaxed) || shutting_down.load(Ordering::Relaxed);
+                communication_step(
+                    sim,
+                    &r,
+                    &inputs,
+                    max_substeps,
+                    &cancelled,
+                    log.then_some(&id_for_log),
+                )
+            })
+            .await?;
+        Ok(Response::new(reply))
+    }
+
+    async fn step_many(
+        &self,
+        request: Request<proto::StepManyRequest>,
+    ) -> Result<Response<proto::StepManyResponse>, Status> {
+        use rayon::prelude::*;
+        let r = request.into_inner();
+        let limits = self.manager.limits();
+        if r.steps.len() > limits.max_sessions {
+            return Err(Status::resource_exhausted(format!(
+                "StepMany with {} entries, above this server's limit of {} sessions",
+                r.steps.len(),
+                limits.max_sessions
+            )));
+        }
+        let max_substeps = limits.max_substeps_per_step;
+        let cancel = Arc::new(AtomicBool::new(false));
+        let _cancel_on_drop = CancelOnDrop(cancel.clone());
+        let shutting_down = self.shutting_down.clone();
+        let log = self.log;
+        let mut seen = std::collections::HashSet::new();
+        let entries: Vec<_> = r
+            .steps
+            .into_iter()
+            .enumerate()
+            .map(|(k, step)| {
+                if step.session_id.is_empty() {
+                    return Err(Status::invalid_argument(format!(
+                        "steps[{k}]: session_id is empty"
+                    )));
+                }
+                if !seen.insert(step.session_id.clone()) {
+                    return Err(Status::invalid_argument(format!(
+                        "steps[{k}]: session {} has an earlier entry in this call",
+                        step.session_id
+                    )));
+                }
+                let entry = self.manager.get(&step.session_id).map_err(to_status)?;
+                Ok((entry, step))
+            })
+            .collect();
+        let results = blocking(move || {
             let cancelled =
                 || cancel.load(Ordering::Relaxed) || shutting_down.load(Ordering::Relaxed);
-            let run = std::panic::catch_unwind(AssertUnwindSafe(|| {
-                sim.step(r.current_time, r.step_size, &inputs, max_substeps, &cancelled)
-            }));
-            let outcome = match run {
-                Ok(result) => result?,
-                Err(panic) => {
-                    let why = panic_text(&panic);
-                    sim.mark_broken(why.clone());
-                    return Ok(proto::StepResponse {
-                        status: proto::StepStatus::Error as i32,
-                        message: format!(
-                            "internal error inside the step ({why}); the session is unusable, terminate it"
-                        ),
-                        time: sim.time(),
-                        ..Default::default()
+            Ok(entries
+                .into_par_iter()
+                .map(|entry| {
+                    let ran = entry.and_then(|(session, step)| {
+                        let inputs = convert::pairs(&step.inputs);
+                        let id = log.then_some(step.session_id.as_str());
+                        let mut sim = session.lock();
+                        communication_step(&mut sim, &step, &inputs, max_substeps, &cancelled, id)
+                            .map_err(to_status)
                     });
-                }
-            };
-            let status = match outcome.status {
-                StepStatus::Ok => proto::StepStatus::Ok,
-                StepStatus::Discard => {
-                    if log {
-                        eprintln!("session {id_for_log}: DISCARD: {}", outcome.message);
+                    match ran {
+                        Ok(step) => proto::StepManyResult {
+                            code: tonic::Code::Ok as i32,
+                            error: String::new(),
+                            step: Some(step),
+                        },
+                        Err(status) => proto::StepManyResult {
+                            code: status.code() as i32,
+                            error: status.message().to_string(),
+                            step: None,
+                        },
                     }
-                    proto::StepStatus::Discard
-                }
-            };
-            Ok(proto::StepResponse {
-                status: status as i32,
-                message: outcome.message,
-                time: sim.time(),
-                outputs: convert::values(&sim.outputs()),
-                bodies: sim.body_reports().iter().map(convert::body_forces).collect(),
-                substeps: outcome.substeps,
-                wall_seconds: outcome.wall_seconds,
-                diagnostics: Some(convert::diagnostics(&outcome.diagnostics)),
-            })
+                })
+                .collect::<Vec<_>>())
         })
         .await?;
-        Ok(Response::new(reply))
+        Ok(Response::new(proto::StepManyResponse { results }))
     }
 
     async fn get_forces(

@@ -20,7 +20,7 @@ from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Seque
 import grpc
 import numpy as np
 
-from .errors import StepDiscarded, StepFailed, from_rpc_error
+from .errors import SphCosimError, StepDiscarded, StepFailed, from_code, from_rpc_error
 from .v1 import cosim_pb2 as pb
 from .v1 import cosim_pb2_grpc as pb_grpc
 
@@ -240,6 +240,32 @@ class Client:
         r = self._call(self._stub.Init, req)
         return Session(self, r.session_id, _variables(r.model), r.time, r.suggested_step, list(r.passes), r.fluid_particles)
 
+    def step_many(
+        self, steps: Sequence[Tuple["Session", float, Optional[Mapping[str, float]]]]
+    ) -> List["StepResult | StepDiscarded | StepFailed | SphCosimError"]:
+        """One communication step for each ``(session, step_size, inputs)``, all in one call and run
+        concurrently on the server (``StepMany``); the sessions must be different sessions of this
+        client's server.
+
+        Returns one entry per step, in order, and raises nothing for a single entry: a
+        :class:`StepResult`, or (not raised) the :class:`StepDiscarded`, :class:`StepFailed` or
+        :class:`SphCosimError` that :meth:`Session.step` would have raised for it. Each session's
+        ``time`` follows its own result.
+        """
+        req = pb.StepManyRequest(
+            steps=[
+                pb.StepRequest(
+                    session_id=s.id,
+                    current_time=s.time,
+                    step_size=float(h),
+                    inputs=s._values(inputs or {}),
+                )
+                for s, h, inputs in steps
+            ]
+        )
+        r = self._call(self._stub.StepMany, req)
+        return [s._result(e.step) if e.code == 0 else from_code(e.code, e.error) for (s, _, _), e in zip(steps, r.results)]
+
     def import_state(self, state: bytes) -> "Session":
         """A new session from bytes made by :meth:`Session.export_state` (on any server)."""
         r = self._call(self._stub.ImportState, pb.ImportStateRequest(state=state))
@@ -318,13 +344,19 @@ class Session:
             inputs=self._values(inputs or {}),
         )
         r = self.client._call(self.client._stub.Step, req)
+        result = self._result(r)
+        if isinstance(result, (StepDiscarded, StepFailed)):
+            raise result
+        return result
+
+    def _result(self, r: Any) -> "StepResult | StepDiscarded | StepFailed":
+        """A step's reply as its result, or the exception it means; the session's time follows it."""
         diagnostics = _diagnostics(r.diagnostics)
-        if r.status == pb.DISCARD:
-            self.time = r.time
-            raise StepDiscarded(r.message, r.time, diagnostics, r.substeps)
-        if r.status != pb.OK:
-            raise StepFailed(r.message or "step failed", r.time)
         self.time = r.time
+        if r.status == pb.DISCARD:
+            return StepDiscarded(r.message, r.time, diagnostics, r.substeps)
+        if r.status != pb.OK:
+            return StepFailed(r.message or "step failed", r.time)
         return StepResult(
             time=r.time,
             outputs=self._named(r.outputs),

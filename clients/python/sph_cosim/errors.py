@@ -101,3 +101,9 @@ def from_rpc_error(e: grpc.RpcError) -> SphCosimError:
         # The server's answer to a call past its deadline (tonic's timeout layer).
         return DeadlineExceeded(grpc.StatusCode.DEADLINE_EXCEEDED, details)
     return _BY_CODE.get(code, SphCosimError)(code, details or "")
+
+
+def from_code(code: int, details: str) -> SphCosimError:
+    """The typed exception for a numeric gRPC status code (as a ``StepMany`` entry carries it)."""
+    status = next((c for c in grpc.StatusCode if c.value[0] == code), grpc.StatusCode.UNKNOWN)
+    return _BY_CODE.get(status, SphCosimError)(status, details)

@@ -239,3 +239,33 @@ def test_the_example_runs(server: Server) -> None:
     )
     assert out.returncode == 0, out.stderr
     assert "final E/E0" in out.stdout
+
+
+def test_step_many_equals_single_steps_and_keeps_entries_apart(client: Client) -> None:
+    batch = [tiny(client) for _ in range(3)]
+    single = [tiny(client) for _ in range(3)]
+    try:
+        h = batch[0].suggested_step
+        for s in (batch[2], single[2]):
+            s.set({"c0": 0.5})  # below the flow speed: this pair's steps are discarded
+        inputs = [{"force_x": 1.0}, {"force_x": -2.0}, {"force_x": 2.0}]
+        for _ in range(3):
+            results = client.step_many([(s, h, i) for s, i in zip(batch, inputs)])
+            assert len(results) == 3
+            for k, (r, s, i) in enumerate(zip(results, single, inputs)):
+                if k == 2:
+                    assert isinstance(r, StepDiscarded) and batch[2].time == 0.0
+                    with pytest.raises(StepDiscarded):
+                        s.step(h, inputs=i)
+                    continue
+                assert r.outputs == s.step(h, inputs=i).outputs
+                assert batch[k].time == s.time
+        # A refused entry is returned, not raised, and leaves the others alone.
+        gone = tiny(client)
+        gone.close()
+        out = client.step_many([(batch[0], h, None), (gone, h, None)])
+        assert out[0].time == batch[0].time
+        assert isinstance(out[1], NotFound)
+    finally:
+        for s in batch + single:
+            s.close()

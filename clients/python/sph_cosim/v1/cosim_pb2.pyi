@@ -213,6 +213,28 @@ class StepResponse(_message.Message):
     diagnostics: Diagnostics
     def __init__(self, status: _Optional[_Union[StepStatus, str]] = ..., message: _Optional[str] = ..., time: _Optional[float] = ..., outputs: _Optional[_Iterable[_Union[VariableValue, _Mapping]]] = ..., bodies: _Optional[_Iterable[_Union[BodyForces, _Mapping]]] = ..., substeps: _Optional[int] = ..., wall_seconds: _Optional[float] = ..., diagnostics: _Optional[_Union[Diagnostics, _Mapping]] = ...) -> None: ...
 
+class StepManyRequest(_message.Message):
+    __slots__ = ("steps",)
+    STEPS_FIELD_NUMBER: _ClassVar[int]
+    steps: _containers.RepeatedCompositeFieldContainer[StepRequest]
+    def __init__(self, steps: _Optional[_Iterable[_Union[StepRequest, _Mapping]]] = ...) -> None: ...
+
+class StepManyResult(_message.Message):
+    __slots__ = ("code", "error", "step")
+    CODE_FIELD_NUMBER: _ClassVar[int]
+    ERROR_FIELD_NUMBER: _ClassVar[int]
+    STEP_FIELD_NUMBER: _ClassVar[int]
+    code: int
+    error: str
+    step: StepResponse
+    def __init__(self, code: _Optional[int] = ..., error: _Optional[str] = ..., step: _Optional[_Union[StepResponse, _Mapping]] = ...) -> None: ...
+
+class StepManyResponse(_message.Message):
+    __slots__ = ("results",)
+    RESULTS_FIELD_NUMBER: _ClassVar[int]
+    results: _containers.RepeatedCompositeFieldContainer[StepManyResult]
+    def __init__(self, results: _Optional[_Iterable[_Union[StepManyResult, _Mapping]]] = ...) -> None: ...
+
 class GetForcesRequest(_message.Message):
     __slots__ = ("session_id", "body")
     SESSION_ID_FIELD_NUMBER: _ClassVar[int]

@@ -50,6 +50,11 @@ class CoSimulationStub:
                 request_serializer=sph__cosim_dot_v1_dot_cosim__pb2.StepRequest.SerializeToString,
                 response_deserializer=sph__cosim_dot_v1_dot_cosim__pb2.StepResponse.FromString,
                 _registered_method=True)
+        self.StepMany = channel.unary_unary(
+                '/sph_cosim.v1.CoSimulation/StepMany',
+                request_serializer=sph__cosim_dot_v1_dot_cosim__pb2.StepManyRequest.SerializeToString,
+                response_deserializer=sph__cosim_dot_v1_dot_cosim__pb2.StepManyResponse.FromString,
+                _registered_method=True)
         self.GetForces = channel.unary_unary(
                 '/sph_cosim.v1.CoSimulation/GetForces',
                 request_serializer=sph__cosim_dot_v1_dot_cosim__pb2.GetForcesRequest.SerializeToString,
@@ -132,6 +137,15 @@ class CoSimulationServicer:
 
     def Step(self, request, context):
         """Advances a session by one communication step.
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
+    def StepMany(self, request, context):
+        """Advances many sessions of this server by one communication step each, concurrently on the
+        server's shared pool. Each entry is checked and run as Step would run it, with the same codes;
+        one entry's DISCARD, ERROR or refusal does not touch the others.
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
@@ -241,6 +255,11 @@ def add_CoSimulationServicer_to_server(servicer, server):
                     servicer.Step,
                     request_deserializer=sph__cosim_dot_v1_dot_cosim__pb2.StepRequest.FromString,
                     response_serializer=sph__cosim_dot_v1_dot_cosim__pb2.StepResponse.SerializeToString,
+            ),
+            'StepMany': grpc.unary_unary_rpc_method_handler(
+                    servicer.StepMany,
+                    request_deserializer=sph__cosim_dot_v1_dot_cosim__pb2.StepManyRequest.FromString,
+                    response_serializer=sph__cosim_dot_v1_dot_cosim__pb2.StepManyResponse.SerializeToString,
             ),
             'GetForces': grpc.unary_unary_rpc_method_handler(
                     servicer.GetForces,
@@ -385,6 +404,33 @@ class CoSimulation:
             '/sph_cosim.v1.CoSimulation/Step',
             sph__cosim_dot_v1_dot_cosim__pb2.StepRequest.SerializeToString,
             sph__cosim_dot_v1_dot_cosim__pb2.StepResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def StepMany(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/sph_cosim.v1.CoSimulation/StepMany',
+            sph__cosim_dot_v1_dot_cosim__pb2.StepManyRequest.SerializeToString,
+            sph__cosim_dot_v1_dot_cosim__pb2.StepManyResponse.FromString,
             options,
             channel_credentials,
             insecure,
