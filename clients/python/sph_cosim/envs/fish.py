@@ -71,6 +71,7 @@ class FishSwimEnv(gym.Env):
         timeout: Optional[float] = 600.0,
         render_mode: Optional[str] = None,
         render_width: int = 640,
+        client: Optional[Client] = None,
     ) -> None:
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, not {render_mode!r}")
@@ -91,7 +92,9 @@ class FishSwimEnv(gym.Env):
         self.target_speed = float(target_speed)
         self.reward_kind = reward
         self.speed_weight = float(speed_weight)
-        self._client = Client(address, token=token, timeout=timeout)
+        # A vector environment passes its one client (and closes it itself).
+        self._owns_client = client is None
+        self._client = client if client is not None else Client(address, token=token, timeout=timeout)
         self._session: Optional[Session] = None
         self._initial: Optional[str] = None
         self._steps = 0
@@ -161,6 +164,11 @@ class FishSwimEnv(gym.Env):
 
     def step(self, action: Any) -> Tuple[np.ndarray, float, bool, bool, Dict[str, Any]]:
         assert self._session is not None
+        return self._transition(self._session_step(self._inputs(action)))
+
+    def _inputs(self, action: Any) -> Mapping[str, float]:
+        """The inputs for ``action``, checked against the declared bounds (ValueError if not)."""
+        assert self._session is not None
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != (len(INPUTS),):
             raise ValueError(f"action must have {len(INPUTS)} entries {INPUTS}, got shape {np.shape(action)}")
@@ -173,17 +181,29 @@ class FishSwimEnv(gym.Env):
             raise ValueError(f"action {a.tolist()} is outside the bounds {low.tolist()} .. {high.tolist()}")
         lo = [self._session.variable(f"{self.body}.{k}").min for k in INPUTS]
         hi = [self._session.variable(f"{self.body}.{k}").max for k in INPUTS]
-        inputs: Mapping[str, float] = {f"{self.body}.{k}": float(min(max(x, l), h)) for k, x, l, h in zip(INPUTS, a, lo, hi)}
+        return {f"{self.body}.{k}": float(min(max(x, l), h)) for k, x, l, h in zip(INPUTS, a, lo, hi)}
+
+    def _session_step(self, inputs: Mapping[str, float]) -> Any:
+        assert self._session is not None
+        try:
+            return self._session.step(self.control_dt, inputs)
+        except StepDiscarded as e:
+            return e
+
+    def _transition(self, result: Any) -> Tuple[np.ndarray, float, bool, bool, Dict[str, Any]]:
+        """The transition of a communication step that gave ``result`` (a StepResult, or the
+        StepDiscarded of a step the server undid: the episode ends at the last good state)."""
+        assert self._session is not None
         info: Dict[str, Any] = {}
         terminated = False
-        try:
-            result: StepResult = self._session.step(self.control_dt, inputs)
+        if isinstance(result, StepResult):
             self._last = result.outputs
-        except StepDiscarded as e:
-            # The server kept the last good state: the episode ends there.
-            info["discarded"] = str(e)
+        elif isinstance(result, StepDiscarded):
+            info["discarded"] = str(result)
             terminated = True
             self._last = self._session.get()
+        else:
+            raise result
         self._steps += 1
         obs = self._observe()
         reward = self._reward(obs)
@@ -204,4 +224,5 @@ class FishSwimEnv(gym.Env):
                 self._session.close()
             finally:
                 self._session = None
-        self._client.close()
+        if self._owns_client:
+            self._client.close()
