@@ -8,7 +8,8 @@
 //!    session is (call − in process) / 16. Target: `StepMany` ≤ 20 µs per session.
 //! 2. Coarse-grained parallelism: eight `fish_control` sessions stepped together by `StepMany`
 //!    against eight twins stepped one after another, rounds alternating, on the same server. The
-//!    aggregate solver sub-steps per second of each. Target: `StepMany` ≥ 1.2 × sequential.
+//!    aggregate solver sub-steps per second of each, at the default resolution and at 12 per L.
+//!    Target: `StepMany` ≥ 1.2 × sequential.
 
 use std::time::{Duration, Instant};
 
@@ -156,7 +157,11 @@ fn main() -> Result<(), Error> {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
         let addr = format!("http://{}", listener.local_addr()?);
         let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-        let server = tokio::spawn(serve(listener, ServerOptions::default(), async {
+        let options = ServerOptions {
+            log_sessions: false,
+            ..ServerOptions::default()
+        };
+        let server = tokio::spawn(serve(listener, options, async {
             let _ = stopped.await;
         }));
         let mut c = CoSimulationClient::connect(addr).await?;
@@ -198,41 +203,51 @@ fn main() -> Result<(), Error> {
             if per(batch) <= 20.0 { "met" } else { "NOT met" }
         );
 
-        let fish = proto::InitRequest {
-            scene: "fish_control".into(),
-            ..Default::default()
-        };
-        let (mut seq, h) = sessions(&mut c, fish.clone(), FISH).await?;
-        let (mut par, _) = sessions(&mut c, fish, FISH).await?;
-        let (mut seq_steps, mut par_steps) = (0u64, 0u64);
-        let (mut seq_wall, mut par_wall) = (Duration::ZERO, Duration::ZERO);
-        for _ in 0..FISH_ROUNDS {
-            let t = Instant::now();
-            seq_steps += one_by_one(&mut c, &mut seq, h).await?;
-            seq_wall += t.elapsed();
-            let t = Instant::now();
-            par_steps += together(&mut c, &mut par, h).await?;
-            par_wall += t.elapsed();
+        for overrides in [vec![], vec!["resolution.particles=12".to_string()]] {
+            let fish = proto::InitRequest {
+                scene: "fish_control".into(),
+                overrides: overrides.clone(),
+                ..Default::default()
+            };
+            let (mut seq, h) = sessions(&mut c, fish.clone(), FISH).await?;
+            let (mut par, _) = sessions(&mut c, fish, FISH).await?;
+            let (mut seq_steps, mut par_steps) = (0u64, 0u64);
+            let (mut seq_wall, mut par_wall) = (Duration::ZERO, Duration::ZERO);
+            for _ in 0..FISH_ROUNDS {
+                let t = Instant::now();
+                seq_steps += one_by_one(&mut c, &mut seq, h).await?;
+                seq_wall += t.elapsed();
+                let t = Instant::now();
+                par_steps += together(&mut c, &mut par, h).await?;
+                par_wall += t.elapsed();
+            }
+            let rate = |n: u64, d: Duration| n as f64 / d.as_secs_f64();
+            let gain = rate(par_steps, par_wall) / rate(seq_steps, seq_wall);
+            let resolution = if overrides.is_empty() { "default resolution" } else { "12 per L" };
+            println!(
+                "{FISH} fish_control sessions ({resolution}), communication step {h} s, {FISH_ROUNDS} rounds each, alternating:"
+            );
+            println!(
+                "  one after another: {seq_steps} sub-steps in {:.2} s = {:.1} sub-steps/s",
+                seq_wall.as_secs_f64(),
+                rate(seq_steps, seq_wall)
+            );
+            println!(
+                "  StepMany:          {par_steps} sub-steps in {:.2} s = {:.1} sub-steps/s",
+                par_wall.as_secs_f64(),
+                rate(par_steps, par_wall)
+            );
+            println!(
+                "  StepMany / one after another = {gain:.2}; target >= 1.2: {}",
+                if gain >= 1.2 { "met" } else { "NOT met" }
+            );
+            for s in seq.iter().chain(&par) {
+                c.terminate(proto::TerminateRequest {
+                    session_id: s.id.clone(),
+                })
+                .await?;
+            }
         }
-        let rate = |n: u64, d: Duration| n as f64 / d.as_secs_f64();
-        let gain = rate(par_steps, par_wall) / rate(seq_steps, seq_wall);
-        println!(
-            "{FISH} fish_control sessions, communication step {h} s, {FISH_ROUNDS} rounds each, alternating:"
-        );
-        println!(
-            "  one after another: {seq_steps} sub-steps in {:.2} s = {:.1} sub-steps/s",
-            seq_wall.as_secs_f64(),
-            rate(seq_steps, seq_wall)
-        );
-        println!(
-            "  StepMany:          {par_steps} sub-steps in {:.2} s = {:.1} sub-steps/s",
-            par_wall.as_secs_f64(),
-            rate(par_steps, par_wall)
-        );
-        println!(
-            "  StepMany / one after another = {gain:.2}; target >= 1.2: {}",
-            if gain >= 1.2 { "met" } else { "NOT met" }
-        );
         let _ = stop.send(());
         let _ = server.await;
         Ok::<_, Error>(())
