@@ -15,7 +15,7 @@ model description the server sent at ``init``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, TypeVar
+from typing import Any, Callable, Dict, Generator, Iterable, List, Mapping, Optional, Sequence, Tuple, TypeVar
 
 import grpc
 import numpy as np
@@ -191,7 +191,83 @@ def _decode_health_status(data: bytes) -> int:
     return 0
 
 
-class Client:
+#: What an operation yields to its driver: the name of a stub method (or of a client attribute such
+#: as ``_health_check``) and the request; the driver sends back the reply, or throws the typed error.
+Call = Tuple[str, Any]
+Operation = Generator[Call, Any, T]
+
+
+def _drive(client: "Client", op: "Operation[T]") -> T:
+    """Runs an operation with blocking calls."""
+    try:
+        call = next(op)
+        while True:
+            try:
+                reply = client._call(client._method(call[0]), call[1])
+            except SphCosimError as e:
+                call = op.throw(e)
+            else:
+                call = op.send(reply)
+    except StopIteration as done:
+        return done.value
+
+
+class _ClientOperations:
+    """The calls of a client, written once as operations (generators) that the blocking
+    :class:`Client` and the asyncio :class:`~sph_cosim.aio.AsyncClient` drive."""
+
+    _stub: Any
+    _session_class: Any
+
+    def _method(self, name: str) -> Any:
+        return getattr(self._stub, name) if hasattr(self._stub, name) else getattr(self, name)
+
+    def _session(self, r: Any) -> Any:
+        return self._session_class(self, r.session_id, _variables(r.model), r.time, r.suggested_step, list(r.passes), r.fluid_particles)
+
+    def _list_scenes(self) -> "Operation[List[SceneInfo]]":
+        r = yield ("ListScenes", pb.ListScenesRequest())
+        return [SceneInfo(s.name, s.description) for s in r.scenes]
+
+    def _init(
+        self,
+        scene: Optional[str],
+        scene_toml: Optional[str],
+        parameters: Optional[Mapping[str, float]],
+        overrides: Optional[Sequence[str]],
+    ) -> "Operation[Any]":
+        req = pb.InitRequest(
+            scene=scene or "",
+            scene_toml=scene_toml or "",
+            parameters=dict(parameters or {}),
+            overrides=list(overrides or []),
+        )
+        r = yield ("Init", req)
+        return self._session(r)
+
+    def _step_many(self, steps: Sequence[Tuple[Any, float, Optional[Mapping[str, float]]]]) -> "Operation[List[Any]]":
+        req = pb.StepManyRequest(steps=[s._step_request(h, inputs) for s, h, inputs in steps])
+        r = yield ("StepMany", req)
+        return [s._result(e.step) if e.code == 0 else from_code(e.code, e.error) for (s, _, _), e in zip(steps, r.results)]
+
+    def _import_state(self, state: bytes) -> "Operation[Any]":
+        r = yield ("ImportState", pb.ImportStateRequest(state=state))
+        return self._session(r)
+
+    def _health(self, service: str) -> "Operation[str]":
+        status = yield ("_health_check", service)
+        return _HEALTH_STATUS.get(status, f"UNKNOWN({status})")
+
+
+def _channel_options() -> List[Tuple[str, int]]:
+    return [("grpc.max_receive_message_length", -1), ("grpc.max_send_message_length", -1)]
+
+
+def _bearer(token: Optional[str]) -> Tuple[Tuple[str, str], ...]:
+    return (("authorization", f"Bearer {token}"),) if token else ()
+
+
+class Client(_ClientOperations):
     """A connection to one sph-cosim server.
 
     ``address`` is ``host:port``; ``token`` is sent as ``authorization: Bearer <token>`` on every call
@@ -201,15 +277,16 @@ class Client:
     def __init__(self, address: str, token: Optional[str] = None, timeout: Optional[float] = None) -> None:
         self.address = address
         self.timeout = timeout
-        self._metadata: Tuple[Tuple[str, str], ...] = (("authorization", f"Bearer {token}"),) if token else ()
-        self._channel = grpc.insecure_channel(
-            address,
-            options=[
-                ("grpc.max_receive_message_length", -1),
-                ("grpc.max_send_message_length", -1),
-            ],
-        )
+        self._metadata = _bearer(token)
+        self._channel = grpc.insecure_channel(address, options=_channel_options())
         self._stub = pb_grpc.CoSimulationStub(self._channel)
+        self._session_class = Session
+        # grpc.health.v1.Health/Check, encoded here (see _encode_health_request).
+        self._health_check = self._channel.unary_unary(
+            "/grpc.health.v1.Health/Check",
+            request_serializer=_encode_health_request,
+            response_deserializer=_decode_health_status,
+        )
 
     def _call(self, method: Callable[..., T], request: Any) -> T:
         try:
@@ -219,8 +296,7 @@ class Client:
 
     def list_scenes(self) -> List[SceneInfo]:
         """The built-in scenes, sorted by name."""
-        r = self._call(self._stub.ListScenes, pb.ListScenesRequest())
-        return [SceneInfo(s.name, s.description) for s in r.scenes]
+        return _drive(self, self._list_scenes())
 
     def init(
         self,
@@ -231,14 +307,7 @@ class Client:
     ) -> "Session":
         """A new session from a built-in ``scene`` or an inline ``scene_toml`` (exactly one), with
         parameter overrides by name and scene-file overrides (``"resolution.particles=32"``)."""
-        req = pb.InitRequest(
-            scene=scene or "",
-            scene_toml=scene_toml or "",
-            parameters=dict(parameters or {}),
-            overrides=list(overrides or []),
-        )
-        r = self._call(self._stub.Init, req)
-        return Session(self, r.session_id, _variables(r.model), r.time, r.suggested_step, list(r.passes), r.fluid_particles)
+        return _drive(self, self._init(scene, scene_toml, parameters, overrides))
 
     def step_many(
         self, steps: Sequence[Tuple["Session", float, Optional[Mapping[str, float]]]]
@@ -252,34 +321,15 @@ class Client:
         :class:`SphCosimError` that :meth:`Session.step` would have raised for it. Each session's
         ``time`` follows its own result.
         """
-        req = pb.StepManyRequest(
-            steps=[
-                pb.StepRequest(
-                    session_id=s.id,
-                    current_time=s.time,
-                    step_size=float(h),
-                    inputs=s._values(inputs or {}),
-                )
-                for s, h, inputs in steps
-            ]
-        )
-        r = self._call(self._stub.StepMany, req)
-        return [s._result(e.step) if e.code == 0 else from_code(e.code, e.error) for (s, _, _), e in zip(steps, r.results)]
+        return _drive(self, self._step_many(steps))
 
     def import_state(self, state: bytes) -> "Session":
         """A new session from bytes made by :meth:`Session.export_state` (on any server)."""
-        r = self._call(self._stub.ImportState, pb.ImportStateRequest(state=state))
-        return Session(self, r.session_id, _variables(r.model), r.time, r.suggested_step, list(r.passes), r.fluid_particles)
+        return _drive(self, self._import_state(state))
 
     def health(self, service: str = "") -> str:
         """The grpc.health.v1 status of the server, or of one service (``"SERVING"`` when up)."""
-        check = self._channel.unary_unary(
-            "/grpc.health.v1.Health/Check",
-            request_serializer=_encode_health_request,
-            response_deserializer=_decode_health_status,
-        )
-        status = self._call(check, service)
-        return _HEALTH_STATUS.get(status, f"UNKNOWN({status})")
+        return _drive(self, self._health(service))
 
     def close(self) -> None:
         """Closes the channel (sessions stay on the server until terminated or expired)."""
@@ -293,10 +343,11 @@ class Client:
 
 
 @dataclass
-class Session:
-    """One simulation on the server. Use as a context manager to terminate it on exit."""
+class _SessionOperations:
+    """The state of one simulation on the server and its calls as operations (see
+    :class:`_ClientOperations`); :class:`Session` and :class:`~sph_cosim.aio.AsyncSession` drive them."""
 
-    client: Client
+    client: Any
     id: str
     variables: List[Variable]
     time: float
@@ -329,21 +380,18 @@ class Session:
     def _named(self, values: Iterable[Any]) -> Dict[str, float]:
         return {self._by_ref[v.value_reference].name: v.value for v in values}
 
-    # -- stepping --------------------------------------------------------------------------------
+    # -- operations ------------------------------------------------------------------------------
 
-    def step(self, step_size: float, inputs: Optional[Mapping[str, float]] = None) -> StepResult:
-        """Advances by ``step_size`` seconds with ``inputs`` (by name) applied from the step's start.
-
-        Raises :class:`StepDiscarded` when an engine guard tripped (the session is back at its time
-        before the step) and :class:`StepFailed` on status ERROR.
-        """
-        req = pb.StepRequest(
+    def _step_request(self, step_size: float, inputs: Optional[Mapping[str, float]]) -> Any:
+        return pb.StepRequest(
             session_id=self.id,
             current_time=self.time,
             step_size=float(step_size),
             inputs=self._values(inputs or {}),
         )
-        r = self.client._call(self.client._stub.Step, req)
+
+    def _step(self, step_size: float, inputs: Optional[Mapping[str, float]]) -> "Operation[StepResult]":
+        r = yield ("Step", self._step_request(step_size, inputs))
         result = self._result(r)
         if isinstance(result, (StepDiscarded, StepFailed)):
             raise result
@@ -366,73 +414,142 @@ class Session:
             diagnostics=diagnostics,
         )
 
-    def forces(self, body: Optional[str] = None) -> List[BodyForces]:
-        """Forces on every body (or one) at the session time; empty for a scene without bodies."""
-        r = self.client._call(self.client._stub.GetForces, pb.GetForcesRequest(session_id=self.id, body=body or ""))
+    def _forces(self, body: Optional[str]) -> "Operation[List[BodyForces]]":
+        r = yield ("GetForces", pb.GetForcesRequest(session_id=self.id, body=body or ""))
         return [_body(b) for b in r.bodies]
 
-    def get(self, names: Optional[Sequence[str]] = None) -> Dict[str, float]:
-        """Current values by name (all variables when ``names`` is None)."""
+    def _get(self, names: Optional[Sequence[str]]) -> "Operation[Dict[str, float]]":
         if isinstance(names, str):
             names = [names]
         refs = [self.variable(n).value_reference for n in names] if names is not None else []
-        r = self.client._call(self.client._stub.GetVariables, pb.GetVariablesRequest(session_id=self.id, value_references=refs))
+        r = yield ("GetVariables", pb.GetVariablesRequest(session_id=self.id, value_references=refs))
         return self._named(r.values)
+
+    def _set(self, values: Mapping[str, float]) -> "Operation[None]":
+        yield ("SetVariables", pb.SetVariablesRequest(session_id=self.id, values=self._values(values)))
+
+    def _save(self) -> "Operation[str]":
+        r = yield ("SaveState", pb.SaveStateRequest(session_id=self.id))
+        return r.state_id
+
+    def _restore(self, state_id: str) -> "Operation[float]":
+        r = yield ("RestoreState", pb.RestoreStateRequest(session_id=self.id, state_id=state_id))
+        self.time = r.time
+        return r.time
+
+    def _free_state(self, state_id: str) -> "Operation[int]":
+        r = yield ("FreeState", pb.FreeStateRequest(session_id=self.id, state_id=state_id))
+        return int(r.saved_states)
+
+    def _reset(self) -> "Operation[float]":
+        r = yield ("Reset", pb.ResetRequest(session_id=self.id))
+        self.time = r.time
+        return r.time
+
+    def _export_state(self) -> "Operation[bytes]":
+        r = yield ("ExportState", pb.ExportStateRequest(session_id=self.id))
+        return r.state
+
+    def _fields_request(self, names: Optional[Sequence[str]], stride: int) -> Tuple[List[str], Any]:
+        wanted = list(FIELD_NAMES if names is None else names)
+        return wanted, pb.GetFieldsRequest(session_id=self.id, fields=wanted, stride=max(int(stride), 0))
+
+    @staticmethod
+    def _fields_arrays(wanted: List[str], chunks: Iterable[Any]) -> Dict[str, np.ndarray]:
+        parts: Dict[str, List[np.ndarray]] = {n: [] for n in wanted}
+        total = 0
+        for chunk in chunks:
+            total = chunk.total
+            for n in wanted:
+                dtype = np.uint32 if n == "kind" else np.float64
+                parts[n].append(np.asarray(getattr(chunk, n), dtype=dtype))
+        out = {n: (np.concatenate(p) if p else np.empty(0)) for n, p in parts.items()}
+        for n, a in out.items():
+            if len(a) != total:
+                raise RuntimeError(f"field {n}: {len(a)} values for {total} particles")
+        return out
+
+    def _render(self, width: int, window: Optional[Tuple[float, float, float, float]], png: bool) -> "Operation[Any]":
+        cx, cy, hw, hh = window if window is not None else (0.0, 0.0, 0.0, 0.0)
+        req = pb.RenderRequest(
+            session_id=self.id, width=int(width), center_x=cx, center_y=cy, half_width=hw, half_height=hh, png=png
+        )
+        r = yield ("Render", req)
+        return r
+
+    @staticmethod
+    def _rgb(r: Any) -> np.ndarray:
+        return np.frombuffer(r.rgb, dtype=np.uint8).reshape(r.height, r.width, 3)
+
+    def _close(self) -> "Operation[None]":
+        from .errors import NotFound
+
+        try:
+            yield ("Terminate", pb.TerminateRequest(session_id=self.id))
+        except NotFound:
+            pass
+
+
+class Session(_SessionOperations):
+    """One simulation on the server. Use as a context manager to terminate it on exit."""
+
+    client: Client
+
+    # -- stepping --------------------------------------------------------------------------------
+
+    def step(self, step_size: float, inputs: Optional[Mapping[str, float]] = None) -> StepResult:
+        """Advances by ``step_size`` seconds with ``inputs`` (by name) applied from the step's start.
+
+        Raises :class:`StepDiscarded` when an engine guard tripped (the session is back at its time
+        before the step) and :class:`StepFailed` on status ERROR.
+        """
+        return _drive(self.client, self._step(step_size, inputs))
+
+    def forces(self, body: Optional[str] = None) -> List[BodyForces]:
+        """Forces on every body (or one) at the session time; empty for a scene without bodies."""
+        return _drive(self.client, self._forces(body))
+
+    def get(self, names: Optional[Sequence[str]] = None) -> Dict[str, float]:
+        """Current values by name (all variables when ``names`` is None)."""
+        return _drive(self.client, self._get(names))
 
     def set(self, values: Mapping[str, float]) -> None:
         """Writes inputs and tunable parameters by name, all or nothing."""
-        self.client._call(self.client._stub.SetVariables, pb.SetVariablesRequest(session_id=self.id, values=self._values(values)))
+        _drive(self.client, self._set(values))
 
     # -- snapshots -------------------------------------------------------------------------------
 
     def save(self) -> str:
         """Saves the state in server memory; returns its id."""
-        return self.client._call(self.client._stub.SaveState, pb.SaveStateRequest(session_id=self.id)).state_id
+        return _drive(self.client, self._save())
 
     def restore(self, state_id: str) -> float:
         """Restores a saved state; returns (and adopts) its time."""
-        r = self.client._call(self.client._stub.RestoreState, pb.RestoreStateRequest(session_id=self.id, state_id=state_id))
-        self.time = r.time
-        return r.time
+        return _drive(self.client, self._restore(state_id))
 
     def free_state(self, state_id: str) -> int:
         """Frees a saved state (FMI's ``fmi3FreeFMUState``); returns how many the session still holds."""
-        r = self.client._call(self.client._stub.FreeState, pb.FreeStateRequest(session_id=self.id, state_id=state_id))
-        return int(r.saved_states)
+        return _drive(self.client, self._free_state(state_id))
 
     def reset(self) -> float:
         """Back to the state Init made (FMI's ``fmi3Reset``); saved states are kept. Returns the time."""
-        r = self.client._call(self.client._stub.Reset, pb.ResetRequest(session_id=self.id))
-        self.time = r.time
-        return r.time
+        return _drive(self.client, self._reset())
 
     def export_state(self) -> bytes:
         """The whole state as versioned bytes, for :meth:`Client.import_state` on any server."""
-        return self.client._call(self.client._stub.ExportState, pb.ExportStateRequest(session_id=self.id)).state
+        return _drive(self.client, self._export_state())
 
     # -- fields ----------------------------------------------------------------------------------
 
     def fields(self, names: Optional[Sequence[str]] = None, stride: int = 1) -> Dict[str, np.ndarray]:
         """Particle fields as numpy arrays (all of :data:`FIELD_NAMES` when ``names`` is None), every
         ``stride``-th particle in particle-id order. ``kind`` is uint32 (0 fluid, 1 wall, 2 body)."""
-        wanted = list(FIELD_NAMES if names is None else names)
-        req = pb.GetFieldsRequest(session_id=self.id, fields=wanted, stride=max(int(stride), 0))
-        parts: Dict[str, List[np.ndarray]] = {n: [] for n in wanted}
-        total = 0
+        wanted, req = self._fields_request(names, stride)
         try:
             stream = self.client._stub.GetFields(req, metadata=self.client._metadata, timeout=self.client.timeout)
-            for chunk in stream:
-                total = chunk.total
-                for n in wanted:
-                    dtype = np.uint32 if n == "kind" else np.float64
-                    parts[n].append(np.asarray(getattr(chunk, n), dtype=dtype))
+            return self._fields_arrays(wanted, stream)
         except grpc.RpcError as e:
             raise from_rpc_error(e) from None
-        out = {n: (np.concatenate(p) if p else np.empty(0)) for n, p in parts.items()}
-        for n, a in out.items():
-            if len(a) != total:
-                raise RuntimeError(f"field {n}: {len(a)} values for {total} particles")
-        return out
 
     # -- pictures --------------------------------------------------------------------------------
 
@@ -445,30 +562,17 @@ class Session:
         array of shape (height, width, 3), dtype uint8. ``window`` is (centre x, centre y, half
         width, half height) in world units; by default 3 L x 1.5 L around the first undulating body,
         else the whole domain."""
-        r = self._render(width, window, png=False)
-        return np.frombuffer(r.rgb, dtype=np.uint8).reshape(r.height, r.width, 3)
+        return self._rgb(_drive(self.client, self._render(width, window, png=False)))
 
     def render_png(self, width: int = 640, window: Optional[Tuple[float, float, float, float]] = None) -> bytes:
         """As :meth:`render`, encoded as PNG bytes by the server."""
-        return self._render(width, window, png=True).png
-
-    def _render(self, width: int, window: Optional[Tuple[float, float, float, float]], png: bool) -> Any:
-        cx, cy, hw, hh = window if window is not None else (0.0, 0.0, 0.0, 0.0)
-        req = pb.RenderRequest(
-            session_id=self.id, width=int(width), center_x=cx, center_y=cy, half_width=hw, half_height=hh, png=png
-        )
-        return self.client._call(self.client._stub.Render, req)
+        return _drive(self.client, self._render(width, window, png=True)).png
 
     # -- life cycle ------------------------------------------------------------------------------
 
     def close(self) -> None:
         """Terminates the session on the server (a session already gone is not an error here)."""
-        from .errors import NotFound
-
-        try:
-            self.client._call(self.client._stub.Terminate, pb.TerminateRequest(session_id=self.id))
-        except NotFound:
-            pass
+        _drive(self.client, self._close())
 
     def __enter__(self) -> "Session":
         return self
