@@ -277,6 +277,37 @@ struct ServeArgs {
     /// Seconds a session may stay unused before it is terminated.
     #[arg(long, default_value_t = 1800.0)]
     idle_timeout_s: f64,
+    /// Log lines on stderr: `text` for people, `json` (one object per line) for log collectors.
+    /// One line per request (method, session, status code, milliseconds) and per session event;
+    /// RUST_LOG filters them (default `info`; `warn` keeps only DISCARDs and warnings).
+    #[arg(long, value_enum, default_value_t = LogFormat::Text)]
+    log_format: LogFormat,
+}
+
+/// The format of `serve`'s log.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum LogFormat {
+    /// Human-readable lines.
+    Text,
+    /// One JSON object per line.
+    Json,
+}
+
+/// Installs the `tracing` subscriber of `serve`: stderr, filtered by RUST_LOG (default `info`).
+fn init_logging(format: LogFormat) -> Result<()> {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false);
+    let installed = match format {
+        LogFormat::Text => builder
+            .with_ansi(std::io::stderr().is_terminal())
+            .try_init(),
+        LogFormat::Json => builder.json().with_current_span(true).try_init(),
+    };
+    installed.map_err(|e| anyhow::anyhow!("installing the log subscriber: {e}"))
 }
 
 fn serve(args: ServeArgs) -> Result<()> {
@@ -306,6 +337,7 @@ fn serve(args: ServeArgs) -> Result<()> {
         auth,
         log_sessions: true,
     };
+    init_logging(args.log_format)?;
     sph_cosim::service::server::tune_allocator_for_serving();
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -319,23 +351,20 @@ fn serve(args: ServeArgs) -> Result<()> {
             .with_context(|| format!("binding {}", args.addr))?;
         let local = listener.local_addr()?;
         if !local.ip().is_loopback() {
-            eprintln!("warning: listening on {local}, reachable from other machines");
+            tracing::warn!("listening on {local}, reachable from other machines");
         }
         println!("LISTENING {local}");
         std::io::stdout().flush()?;
-        eprintln!(
-            "sph-cosim serve: {} threads for the solver; auth {}; Ctrl-C or SIGTERM stops",
-            rayon::current_num_threads(),
-            if args.token_file.is_some() {
-                "on"
-            } else {
-                "off"
-            }
+        tracing::info!(
+            address = %local,
+            threads = rayon::current_num_threads(),
+            auth = args.token_file.is_some(),
+            "serving; Ctrl-C or SIGTERM stops"
         );
         server::serve(listener, options, shutdown)
             .await
             .context("serving")?;
-        eprintln!("sph-cosim serve: shut down");
+        tracing::info!("shut down");
         Ok(())
     })
 }

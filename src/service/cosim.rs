@@ -137,7 +137,7 @@ fn communication_step(
         StepStatus::Ok => proto::StepStatus::Ok,
         StepStatus::Discard => {
             if let Some(id) = log {
-                eprintln!("session {id}: DISCARD: {}", outcome.message);
+                tracing::warn!(session = id, guard = %outcome.diagnostics.guard, "DISCARD: {}", outcome.message);
             }
             proto::StepStatus::Discard
         }
@@ -158,12 +158,36 @@ fn communication_step(
     })
 }
 
+/// Runs one request inside a span `rpc` that names the method and the session (empty for calls that
+/// make one or name many), and logs one `request` event at its end with the status code and the
+/// wall time in milliseconds (`serve --log-format text|json`).
+async fn traced<T>(
+    method: &'static str,
+    session: &str,
+    call: impl std::future::Future<Output = Result<T, Status>>,
+) -> Result<T, Status> {
+    use tracing::Instrument;
+    let span = tracing::info_span!("rpc", method, session);
+    let started = std::time::Instant::now();
+    let result = call.instrument(span.clone()).await;
+    let elapsed_ms = started.elapsed().as_secs_f64() * 1e3;
+    span.in_scope(|| match &result {
+        Ok(_) => tracing::info!(code = "OK", elapsed_ms, "request"),
+        Err(status) => tracing::info!(
+            code = ?status.code(),
+            elapsed_ms,
+            error = status.message(),
+            "request"
+        ),
+    });
+    result
+}
+
 type FieldStream =
     Pin<Box<dyn tokio_stream::Stream<Item = Result<proto::FieldChunk, Status>> + Send + 'static>>;
 
-#[tonic::async_trait]
-impl CoSimulation for CoSimService {
-    async fn list_scenes(
+impl CoSimService {
+    async fn list_scenes_call(
         &self,
         _request: Request<proto::ListScenesRequest>,
     ) -> Result<Response<proto::ListScenesResponse>, Status> {
@@ -178,7 +202,7 @@ impl CoSimulation for CoSimService {
         Ok(Response::new(proto::ListScenesResponse { scenes }))
     }
 
-    async fn init(
+    async fn init_call(
         &self,
         request: Request<proto::InitRequest>,
     ) -> Result<Response<proto::InitResponse>, Status> {
@@ -219,11 +243,12 @@ impl CoSimulation for CoSimService {
             };
             let session_id = manager.insert(sim)?;
             if log {
-                eprintln!(
-                    "session {session_id}: init scene `{}`, {} fluid particles ({} sessions)",
-                    scene_name,
-                    reply.fluid_particles,
-                    manager.len()
+                tracing::info!(
+                    session = %session_id,
+                    scene = %scene_name,
+                    fluid_particles = reply.fluid_particles,
+                    sessions = manager.len(),
+                    "init"
                 );
             }
             Ok(proto::InitResponse {
@@ -235,7 +260,7 @@ impl CoSimulation for CoSimService {
         Ok(Response::new(reply))
     }
 
-    async fn step(
+    async fn step_call(
         &self,
         request: Request<proto::StepRequest>,
     ) -> Result<Response<proto::StepResponse>, Status> {
@@ -265,7 +290,7 @@ impl CoSimulation for CoSimService {
         Ok(Response::new(reply))
     }
 
-    async fn step_many(
+    async fn step_many_call(
         &self,
         request: Request<proto::StepManyRequest>,
     ) -> Result<Response<proto::StepManyResponse>, Status> {
@@ -337,7 +362,7 @@ impl CoSimulation for CoSimService {
         Ok(Response::new(proto::StepManyResponse { results }))
     }
 
-    async fn get_forces(
+    async fn get_forces_call(
         &self,
         request: Request<proto::GetForcesRequest>,
     ) -> Result<Response<proto::GetForcesResponse>, Status> {
@@ -373,7 +398,7 @@ impl CoSimulation for CoSimService {
         Ok(Response::new(reply))
     }
 
-    async fn render(
+    async fn render_call(
         &self,
         request: Request<proto::RenderRequest>,
     ) -> Result<Response<proto::RenderResponse>, Status> {
@@ -409,7 +434,7 @@ impl CoSimulation for CoSimService {
         Ok(Response::new(reply))
     }
 
-    async fn get_variables(
+    async fn get_variables_call(
         &self,
         request: Request<proto::GetVariablesRequest>,
     ) -> Result<Response<proto::GetVariablesResponse>, Status> {
@@ -426,7 +451,7 @@ impl CoSimulation for CoSimService {
         Ok(Response::new(reply))
     }
 
-    async fn set_variables(
+    async fn set_variables_call(
         &self,
         request: Request<proto::SetVariablesRequest>,
     ) -> Result<Response<proto::SetVariablesResponse>, Status> {
@@ -437,7 +462,7 @@ impl CoSimulation for CoSimService {
         Ok(Response::new(proto::SetVariablesResponse {}))
     }
 
-    async fn save_state(
+    async fn save_state_call(
         &self,
         request: Request<proto::SaveStateRequest>,
     ) -> Result<Response<proto::SaveStateResponse>, Status> {
@@ -448,7 +473,7 @@ impl CoSimulation for CoSimService {
         Ok(Response::new(proto::SaveStateResponse { state_id }))
     }
 
-    async fn restore_state(
+    async fn restore_state_call(
         &self,
         request: Request<proto::RestoreStateRequest>,
     ) -> Result<Response<proto::RestoreStateResponse>, Status> {
@@ -460,7 +485,7 @@ impl CoSimulation for CoSimService {
         Ok(Response::new(proto::RestoreStateResponse { time }))
     }
 
-    async fn free_state(
+    async fn free_state_call(
         &self,
         request: Request<proto::FreeStateRequest>,
     ) -> Result<Response<proto::FreeStateResponse>, Status> {
@@ -474,7 +499,7 @@ impl CoSimulation for CoSimService {
         }))
     }
 
-    async fn reset(
+    async fn reset_call(
         &self,
         request: Request<proto::ResetRequest>,
     ) -> Result<Response<proto::ResetResponse>, Status> {
@@ -483,7 +508,7 @@ impl CoSimulation for CoSimService {
         Ok(Response::new(proto::ResetResponse { time }))
     }
 
-    async fn export_state(
+    async fn export_state_call(
         &self,
         request: Request<proto::ExportStateRequest>,
     ) -> Result<Response<proto::ExportStateResponse>, Status> {
@@ -493,7 +518,7 @@ impl CoSimulation for CoSimService {
         Ok(Response::new(proto::ExportStateResponse { state }))
     }
 
-    async fn import_state(
+    async fn import_state_call(
         &self,
         request: Request<proto::ImportStateRequest>,
     ) -> Result<Response<proto::ImportStateResponse>, Status> {
@@ -513,11 +538,12 @@ impl CoSimulation for CoSimService {
             };
             let session_id = manager.insert(sim)?;
             if log {
-                eprintln!(
-                    "session {session_id}: imported at t = {:?}, {} fluid particles ({} sessions)",
-                    reply.time,
-                    reply.fluid_particles,
-                    manager.len()
+                tracing::info!(
+                    session = %session_id,
+                    time = reply.time,
+                    fluid_particles = reply.fluid_particles,
+                    sessions = manager.len(),
+                    "imported"
                 );
             }
             Ok(proto::ImportStateResponse {
@@ -529,12 +555,10 @@ impl CoSimulation for CoSimService {
         Ok(Response::new(reply))
     }
 
-    type GetFieldsStream = FieldStream;
-
-    async fn get_fields(
+    async fn get_fields_call(
         &self,
         request: Request<proto::GetFieldsRequest>,
-    ) -> Result<Response<Self::GetFieldsStream>, Status> {
+    ) -> Result<Response<FieldStream>, Status> {
         let r = request.into_inner();
         let id = r.session_id.clone();
         let per_chunk = convert::chunk_particles(self.max_message_bytes.min(4 << 20) / 2);
@@ -548,7 +572,7 @@ impl CoSimulation for CoSimService {
         Ok(Response::new(Box::pin(stream)))
     }
 
-    async fn terminate(
+    async fn terminate_call(
         &self,
         request: Request<proto::TerminateRequest>,
     ) -> Result<Response<proto::TerminateResponse>, Status> {
@@ -558,12 +582,144 @@ impl CoSimulation for CoSimService {
         }
         self.manager.remove(&r.session_id).map_err(to_status)?;
         if self.log {
-            eprintln!(
-                "session {}: terminated ({} sessions)",
-                r.session_id,
-                self.manager.len()
+            tracing::info!(
+                session = %r.session_id,
+                sessions = self.manager.len(),
+                "terminated"
             );
         }
         Ok(Response::new(proto::TerminateResponse {}))
+    }
+}
+
+#[tonic::async_trait]
+impl CoSimulation for CoSimService {
+    type GetFieldsStream = FieldStream;
+
+    async fn list_scenes(
+        &self,
+        request: Request<proto::ListScenesRequest>,
+    ) -> Result<Response<proto::ListScenesResponse>, Status> {
+        traced("ListScenes", "", self.list_scenes_call(request)).await
+    }
+
+    async fn init(
+        &self,
+        request: Request<proto::InitRequest>,
+    ) -> Result<Response<proto::InitResponse>, Status> {
+        let session = String::new();
+        traced("Init", &session, self.init_call(request)).await
+    }
+
+    async fn step(
+        &self,
+        request: Request<proto::StepRequest>,
+    ) -> Result<Response<proto::StepResponse>, Status> {
+        let session = request.get_ref().session_id.clone();
+        traced("Step", &session, self.step_call(request)).await
+    }
+
+    async fn step_many(
+        &self,
+        request: Request<proto::StepManyRequest>,
+    ) -> Result<Response<proto::StepManyResponse>, Status> {
+        let session = String::new();
+        traced("StepMany", &session, self.step_many_call(request)).await
+    }
+
+    async fn get_forces(
+        &self,
+        request: Request<proto::GetForcesRequest>,
+    ) -> Result<Response<proto::GetForcesResponse>, Status> {
+        let session = request.get_ref().session_id.clone();
+        traced("GetForces", &session, self.get_forces_call(request)).await
+    }
+
+    async fn render(
+        &self,
+        request: Request<proto::RenderRequest>,
+    ) -> Result<Response<proto::RenderResponse>, Status> {
+        let session = request.get_ref().session_id.clone();
+        traced("Render", &session, self.render_call(request)).await
+    }
+
+    async fn get_variables(
+        &self,
+        request: Request<proto::GetVariablesRequest>,
+    ) -> Result<Response<proto::GetVariablesResponse>, Status> {
+        let session = request.get_ref().session_id.clone();
+        traced("GetVariables", &session, self.get_variables_call(request)).await
+    }
+
+    async fn set_variables(
+        &self,
+        request: Request<proto::SetVariablesRequest>,
+    ) -> Result<Response<proto::SetVariablesResponse>, Status> {
+        let session = request.get_ref().session_id.clone();
+        traced("SetVariables", &session, self.set_variables_call(request)).await
+    }
+
+    async fn save_state(
+        &self,
+        request: Request<proto::SaveStateRequest>,
+    ) -> Result<Response<proto::SaveStateResponse>, Status> {
+        let session = request.get_ref().session_id.clone();
+        traced("SaveState", &session, self.save_state_call(request)).await
+    }
+
+    async fn restore_state(
+        &self,
+        request: Request<proto::RestoreStateRequest>,
+    ) -> Result<Response<proto::RestoreStateResponse>, Status> {
+        let session = request.get_ref().session_id.clone();
+        traced("RestoreState", &session, self.restore_state_call(request)).await
+    }
+
+    async fn free_state(
+        &self,
+        request: Request<proto::FreeStateRequest>,
+    ) -> Result<Response<proto::FreeStateResponse>, Status> {
+        let session = request.get_ref().session_id.clone();
+        traced("FreeState", &session, self.free_state_call(request)).await
+    }
+
+    async fn reset(
+        &self,
+        request: Request<proto::ResetRequest>,
+    ) -> Result<Response<proto::ResetResponse>, Status> {
+        let session = request.get_ref().session_id.clone();
+        traced("Reset", &session, self.reset_call(request)).await
+    }
+
+    async fn export_state(
+        &self,
+        request: Request<proto::ExportStateRequest>,
+    ) -> Result<Response<proto::ExportStateResponse>, Status> {
+        let session = request.get_ref().session_id.clone();
+        traced("ExportState", &session, self.export_state_call(request)).await
+    }
+
+    async fn import_state(
+        &self,
+        request: Request<proto::ImportStateRequest>,
+    ) -> Result<Response<proto::ImportStateResponse>, Status> {
+        let session = String::new();
+        traced("ImportState", &session, self.import_state_call(request)).await
+    }
+
+    async fn get_fields(
+        &self,
+        request: Request<proto::GetFieldsRequest>,
+    ) -> Result<Response<Self::GetFieldsStream>, Status> {
+        let session = request.get_ref().session_id.clone();
+        traced("GetFields", &session, self.get_fields_call(request)).await
+    }
+
+    async fn terminate(
+        &self,
+        request: Request<proto::TerminateRequest>,
+    ) -> Result<Response<proto::TerminateResponse>, Status> {
+        let session = request.get_ref().session_id.clone();
+        traced("Terminate", &session, self.terminate_call(request)).await
     }
 }

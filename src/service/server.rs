@@ -98,11 +98,11 @@ pub async fn serve(
         .add_service(InterceptedService::new(health, check.clone()));
     match reflection_v1 {
         Ok(r) => router = router.add_service(InterceptedService::new(r, check.clone())),
-        Err(e) => eprintln!("warning: server reflection v1 is off: {e}"),
+        Err(e) => tracing::warn!("server reflection v1 is off: {e}"),
     }
     match reflection_v1alpha {
         Ok(r) => router = router.add_service(InterceptedService::new(r, check)),
-        Err(e) => eprintln!("warning: server reflection v1alpha is off: {e}"),
+        Err(e) => tracing::warn!("server reflection v1alpha is off: {e}"),
     }
     // Small request/response pairs: without TCP_NODELAY, Nagle's algorithm can hold a reply back.
     let incoming = TcpListenerStream::new(listener).map(|conn| {
@@ -176,7 +176,7 @@ async fn expire_idle_sessions(manager: Arc<SessionManager>) {
     loop {
         tick.tick().await;
         for id in manager.expire_idle(Instant::now()) {
-            eprintln!("session {id} expired after {idle:?} idle");
+            tracing::info!(session = %id, idle_s = idle.as_secs_f64(), "expired");
         }
     }
 }

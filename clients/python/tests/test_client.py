@@ -269,3 +269,26 @@ def test_step_many_equals_single_steps_and_keeps_entries_apart(client: Client) -
     finally:
         for s in batch + single:
             s.close()
+
+
+def test_json_logs_give_one_line_per_request_with_method_session_code_and_time() -> None:
+    import json
+
+    srv = Server(extra=["--log-format", "json"])
+    try:
+        with Client(srv.address) as c:
+            with tiny(c) as s:
+                s.step(s.suggested_step)
+                with pytest.raises(InvalidArgument):
+                    s.step(-1.0)
+                sid = s.id
+    finally:
+        assert srv.stop() == 0
+    srv.log.seek(0)
+    lines = [json.loads(line) for line in srv.log.read().splitlines() if line.strip()]
+    requests = [x for x in lines if x["fields"].get("message") == "request"]
+    assert [r["span"]["method"] for r in requests] == ["Init", "Step", "Step", "Terminate"]
+    assert [r["fields"]["code"] for r in requests] == ["OK", "OK", "InvalidArgument", "OK"]
+    assert all(r["span"]["session"] == sid for r in requests[1:])
+    assert all(r["fields"]["elapsed_ms"] >= 0 for r in requests)
+    assert any(x["fields"].get("message") == "init" and x["fields"]["session"] == sid for x in lines)
