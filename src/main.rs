@@ -282,6 +282,10 @@ struct ServeArgs {
     /// RUST_LOG filters them (default `info`; `warn` keeps only DISCARDs and warnings).
     #[arg(long, value_enum, default_value_t = LogFormat::Text)]
     log_format: LogFormat,
+    /// Serve Prometheus metrics at http://ADDR/metrics: calls and errors by method and code,
+    /// sessions, fluid particles, and the wall time of Step and StepMany. Off by default.
+    #[arg(long, value_name = "ADDR")]
+    metrics_addr: Option<std::net::SocketAddr>,
 }
 
 /// The format of `serve`'s log.
@@ -336,6 +340,12 @@ fn serve(args: ServeArgs) -> Result<()> {
         max_request_bytes: args.max_request_bytes,
         auth,
         log_sessions: true,
+        metrics: match args.metrics_addr {
+            Some(_) => Some(std::sync::Arc::new(
+                sph_cosim::service::metrics::Metrics::new().context("setting up the metrics")?,
+            )),
+            None => None,
+        },
     };
     init_logging(args.log_format)?;
     sph_cosim::service::server::tune_allocator_for_serving();
@@ -353,7 +363,31 @@ fn serve(args: ServeArgs) -> Result<()> {
         if !local.ip().is_loopback() {
             tracing::warn!("listening on {local}, reachable from other machines");
         }
+        let metrics_stop = std::sync::Arc::new(tokio::sync::Notify::new());
+        let mut metrics_at = None;
+        if let (Some(addr), Some(metrics)) = (args.metrics_addr, options.metrics.clone()) {
+            let listener = tokio::net::TcpListener::bind(addr)
+                .await
+                .with_context(|| format!("binding --metrics-addr {addr}"))?;
+            let at = listener.local_addr()?;
+            if !at.ip().is_loopback() {
+                tracing::warn!("metrics on {at}, reachable from other machines");
+            }
+            metrics_at = Some(at);
+            let stop = metrics_stop.clone();
+            tokio::spawn(async move {
+                let stopped = async move { stop.notified().await };
+                if let Err(e) =
+                    sph_cosim::service::metrics::serve_metrics(listener, metrics, stopped).await
+                {
+                    tracing::warn!("the metrics endpoint stopped: {e}");
+                }
+            });
+        }
         println!("LISTENING {local}");
+        if let Some(at) = metrics_at {
+            println!("METRICS http://{at}/metrics");
+        }
         std::io::stdout().flush()?;
         tracing::info!(
             address = %local,
@@ -364,6 +398,7 @@ fn serve(args: ServeArgs) -> Result<()> {
         server::serve(listener, options, shutdown)
             .await
             .context("serving")?;
+        metrics_stop.notify_one();
         tracing::info!("shut down");
         Ok(())
     })

@@ -24,6 +24,7 @@ pub struct CoSimService {
     max_message_bytes: usize,
     shutting_down: Arc<AtomicBool>,
     log: bool,
+    metrics: Option<Arc<super::metrics::Metrics>>,
 }
 
 /// Sets its flag when dropped: the Step handler's future is dropped when the caller cancels or its
@@ -44,7 +45,15 @@ impl CoSimService {
             max_message_bytes,
             shutting_down: Arc::new(AtomicBool::new(false)),
             log: true,
+            metrics: None,
         }
+    }
+
+    /// Counts every call into `metrics` (`serve --metrics-addr`).
+    pub fn with_metrics(mut self, metrics: Arc<super::metrics::Metrics>) -> Self {
+        metrics.watch(self.manager.clone());
+        self.metrics = Some(metrics);
+        self
     }
 
     /// Whether sessions' init, import, DISCARD and end are logged on stderr (default on).
@@ -162,6 +171,7 @@ fn communication_step(
 /// make one or name many), and logs one `request` event at its end with the status code and the
 /// wall time in milliseconds (`serve --log-format text|json`).
 async fn traced<T>(
+    metrics: Option<&super::metrics::Metrics>,
     method: &'static str,
     session: &str,
     call: impl std::future::Future<Output = Result<T, Status>>,
@@ -170,7 +180,12 @@ async fn traced<T>(
     let span = tracing::info_span!("rpc", method, session);
     let started = std::time::Instant::now();
     let result = call.instrument(span.clone()).await;
-    let elapsed_ms = started.elapsed().as_secs_f64() * 1e3;
+    let seconds = started.elapsed().as_secs_f64();
+    let elapsed_ms = seconds * 1e3;
+    if let Some(m) = metrics {
+        let code = result.as_ref().err().map(|s| format!("{:?}", s.code()));
+        m.record(method, code.as_deref(), seconds);
+    }
     span.in_scope(|| match &result {
         Ok(_) => tracing::info!(code = "OK", elapsed_ms, "request"),
         Err(status) => tracing::info!(
@@ -600,7 +615,13 @@ impl CoSimulation for CoSimService {
         &self,
         request: Request<proto::ListScenesRequest>,
     ) -> Result<Response<proto::ListScenesResponse>, Status> {
-        traced("ListScenes", "", self.list_scenes_call(request)).await
+        traced(
+            self.metrics.as_deref(),
+            "ListScenes",
+            "",
+            self.list_scenes_call(request),
+        )
+        .await
     }
 
     async fn init(
@@ -608,7 +629,13 @@ impl CoSimulation for CoSimService {
         request: Request<proto::InitRequest>,
     ) -> Result<Response<proto::InitResponse>, Status> {
         let session = String::new();
-        traced("Init", &session, self.init_call(request)).await
+        traced(
+            self.metrics.as_deref(),
+            "Init",
+            &session,
+            self.init_call(request),
+        )
+        .await
     }
 
     async fn step(
@@ -616,7 +643,13 @@ impl CoSimulation for CoSimService {
         request: Request<proto::StepRequest>,
     ) -> Result<Response<proto::StepResponse>, Status> {
         let session = request.get_ref().session_id.clone();
-        traced("Step", &session, self.step_call(request)).await
+        traced(
+            self.metrics.as_deref(),
+            "Step",
+            &session,
+            self.step_call(request),
+        )
+        .await
     }
 
     async fn step_many(
@@ -624,7 +657,13 @@ impl CoSimulation for CoSimService {
         request: Request<proto::StepManyRequest>,
     ) -> Result<Response<proto::StepManyResponse>, Status> {
         let session = String::new();
-        traced("StepMany", &session, self.step_many_call(request)).await
+        traced(
+            self.metrics.as_deref(),
+            "StepMany",
+            &session,
+            self.step_many_call(request),
+        )
+        .await
     }
 
     async fn get_forces(
@@ -632,7 +671,13 @@ impl CoSimulation for CoSimService {
         request: Request<proto::GetForcesRequest>,
     ) -> Result<Response<proto::GetForcesResponse>, Status> {
         let session = request.get_ref().session_id.clone();
-        traced("GetForces", &session, self.get_forces_call(request)).await
+        traced(
+            self.metrics.as_deref(),
+            "GetForces",
+            &session,
+            self.get_forces_call(request),
+        )
+        .await
     }
 
     async fn render(
@@ -640,7 +685,13 @@ impl CoSimulation for CoSimService {
         request: Request<proto::RenderRequest>,
     ) -> Result<Response<proto::RenderResponse>, Status> {
         let session = request.get_ref().session_id.clone();
-        traced("Render", &session, self.render_call(request)).await
+        traced(
+            self.metrics.as_deref(),
+            "Render",
+            &session,
+            self.render_call(request),
+        )
+        .await
     }
 
     async fn get_variables(
@@ -648,7 +699,13 @@ impl CoSimulation for CoSimService {
         request: Request<proto::GetVariablesRequest>,
     ) -> Result<Response<proto::GetVariablesResponse>, Status> {
         let session = request.get_ref().session_id.clone();
-        traced("GetVariables", &session, self.get_variables_call(request)).await
+        traced(
+            self.metrics.as_deref(),
+            "GetVariables",
+            &session,
+            self.get_variables_call(request),
+        )
+        .await
     }
 
     async fn set_variables(
@@ -656,7 +713,13 @@ impl CoSimulation for CoSimService {
         request: Request<proto::SetVariablesRequest>,
     ) -> Result<Response<proto::SetVariablesResponse>, Status> {
         let session = request.get_ref().session_id.clone();
-        traced("SetVariables", &session, self.set_variables_call(request)).await
+        traced(
+            self.metrics.as_deref(),
+            "SetVariables",
+            &session,
+            self.set_variables_call(request),
+        )
+        .await
     }
 
     async fn save_state(
@@ -664,7 +727,13 @@ impl CoSimulation for CoSimService {
         request: Request<proto::SaveStateRequest>,
     ) -> Result<Response<proto::SaveStateResponse>, Status> {
         let session = request.get_ref().session_id.clone();
-        traced("SaveState", &session, self.save_state_call(request)).await
+        traced(
+            self.metrics.as_deref(),
+            "SaveState",
+            &session,
+            self.save_state_call(request),
+        )
+        .await
     }
 
     async fn restore_state(
@@ -672,7 +741,13 @@ impl CoSimulation for CoSimService {
         request: Request<proto::RestoreStateRequest>,
     ) -> Result<Response<proto::RestoreStateResponse>, Status> {
         let session = request.get_ref().session_id.clone();
-        traced("RestoreState", &session, self.restore_state_call(request)).await
+        traced(
+            self.metrics.as_deref(),
+            "RestoreState",
+            &session,
+            self.restore_state_call(request),
+        )
+        .await
     }
 
     async fn free_state(
@@ -680,7 +755,13 @@ impl CoSimulation for CoSimService {
         request: Request<proto::FreeStateRequest>,
     ) -> Result<Response<proto::FreeStateResponse>, Status> {
         let session = request.get_ref().session_id.clone();
-        traced("FreeState", &session, self.free_state_call(request)).await
+        traced(
+            self.metrics.as_deref(),
+            "FreeState",
+            &session,
+            self.free_state_call(request),
+        )
+        .await
     }
 
     async fn reset(
@@ -688,7 +769,13 @@ impl CoSimulation for CoSimService {
         request: Request<proto::ResetRequest>,
     ) -> Result<Response<proto::ResetResponse>, Status> {
         let session = request.get_ref().session_id.clone();
-        traced("Reset", &session, self.reset_call(request)).await
+        traced(
+            self.metrics.as_deref(),
+            "Reset",
+            &session,
+            self.reset_call(request),
+        )
+        .await
     }
 
     async fn export_state(
@@ -696,7 +783,13 @@ impl CoSimulation for CoSimService {
         request: Request<proto::ExportStateRequest>,
     ) -> Result<Response<proto::ExportStateResponse>, Status> {
         let session = request.get_ref().session_id.clone();
-        traced("ExportState", &session, self.export_state_call(request)).await
+        traced(
+            self.metrics.as_deref(),
+            "ExportState",
+            &session,
+            self.export_state_call(request),
+        )
+        .await
     }
 
     async fn import_state(
@@ -704,7 +797,13 @@ impl CoSimulation for CoSimService {
         request: Request<proto::ImportStateRequest>,
     ) -> Result<Response<proto::ImportStateResponse>, Status> {
         let session = String::new();
-        traced("ImportState", &session, self.import_state_call(request)).await
+        traced(
+            self.metrics.as_deref(),
+            "ImportState",
+            &session,
+            self.import_state_call(request),
+        )
+        .await
     }
 
     async fn get_fields(
@@ -712,7 +811,13 @@ impl CoSimulation for CoSimService {
         request: Request<proto::GetFieldsRequest>,
     ) -> Result<Response<Self::GetFieldsStream>, Status> {
         let session = request.get_ref().session_id.clone();
-        traced("GetFields", &session, self.get_fields_call(request)).await
+        traced(
+            self.metrics.as_deref(),
+            "GetFields",
+            &session,
+            self.get_fields_call(request),
+        )
+        .await
     }
 
     async fn terminate(
@@ -720,6 +825,12 @@ impl CoSimulation for CoSimService {
         request: Request<proto::TerminateRequest>,
     ) -> Result<Response<proto::TerminateResponse>, Status> {
         let session = request.get_ref().session_id.clone();
-        traced("Terminate", &session, self.terminate_call(request)).await
+        traced(
+            self.metrics.as_deref(),
+            "Terminate",
+            &session,
+            self.terminate_call(request),
+        )
+        .await
     }
 }

@@ -9,6 +9,7 @@
 pub mod auth;
 pub mod convert;
 pub mod cosim;
+pub mod metrics;
 pub mod server;
 pub mod status;
 

@@ -29,6 +29,8 @@ pub struct ServerOptions {
     pub auth: TokenAuth,
     /// Log each session's init, import, DISCARD and end on stderr (off for the soak's thousands).
     pub log_sessions: bool,
+    /// Count calls, errors, sessions, particles and step times here (`serve --metrics-addr`).
+    pub metrics: Option<Arc<super::metrics::Metrics>>,
 }
 
 impl Default for ServerOptions {
@@ -38,6 +40,7 @@ impl Default for ServerOptions {
             max_request_bytes: 256 << 20,
             auth: TokenAuth::default(),
             log_sessions: true,
+            metrics: None,
         }
     }
 }
@@ -54,8 +57,11 @@ pub async fn serve(
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), tonic::transport::Error> {
     let manager = Arc::new(SessionManager::new(options.limits.clone()));
-    let service = CoSimService::new(manager.clone(), options.max_request_bytes)
+    let mut service = CoSimService::new(manager.clone(), options.max_request_bytes)
         .with_session_log(options.log_sessions);
+    if let Some(m) = &options.metrics {
+        service = service.with_metrics(m.clone());
+    }
 
     let (health_reporter, health) = tonic_health::server::health_reporter();
     health_reporter

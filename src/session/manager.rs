@@ -103,6 +103,11 @@ impl SessionManager {
         self.inner().sessions.len()
     }
 
+    /// Fluid particles over all sessions held now.
+    pub fn total_particles(&self) -> u64 {
+        self.inner().total_particles
+    }
+
     /// Whether none is held.
     pub fn is_empty(&self) -> bool {
         self.len() == 0

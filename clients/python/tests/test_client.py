@@ -292,3 +292,36 @@ def test_json_logs_give_one_line_per_request_with_method_session_code_and_time()
     assert all(r["span"]["session"] == sid for r in requests[1:])
     assert all(r["fields"]["elapsed_ms"] >= 0 for r in requests)
     assert any(x["fields"].get("message") == "init" and x["fields"]["session"] == sid for x in lines)
+
+
+def test_the_metrics_endpoint_counts_calls_errors_sessions_particles_and_step_times() -> None:
+    import re
+    import urllib.request
+
+    srv = Server(extra=["--metrics-addr", "127.0.0.1:0"])
+    try:
+        assert srv.proc.stdout is not None
+        line = srv.proc.stdout.readline()
+        assert line.startswith("METRICS http://127.0.0.1:"), line
+        url = line.split()[1]
+
+        def scrape() -> str:
+            with urllib.request.urlopen(url, timeout=10) as r:
+                assert r.status == 200
+                return r.read().decode()
+
+        with Client(srv.address) as c:
+            with tiny(c) as s:
+                s.step(s.suggested_step)
+                s.step(s.suggested_step)
+                with pytest.raises(InvalidArgument):
+                    s.step(-1.0)
+                text = scrape()
+                assert re.search(r'^sph_cosim_calls_total\{method="Step"\} 3$', text, re.M), text
+                assert re.search(r'^sph_cosim_errors_total\{code="InvalidArgument",method="Step"\} 1$', text, re.M), text
+                assert re.search(r"^sph_cosim_sessions 1$", text, re.M), text
+                assert re.search(r"^sph_cosim_fluid_particles 144$", text, re.M), text
+                assert re.search(r'^sph_cosim_step_seconds_count\{method="Step"\} 3$', text, re.M), text
+        assert re.search(r"^sph_cosim_sessions 0$", scrape(), re.M)
+    finally:
+        assert srv.stop() == 0
