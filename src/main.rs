@@ -286,6 +286,12 @@ struct ServeArgs {
     /// sessions, fluid particles, and the wall time of Step and StepMany. Off by default.
     #[arg(long, value_name = "ADDR")]
     metrics_addr: Option<std::net::SocketAddr>,
+    /// Serve TLS (rustls) with this certificate chain, PEM; needs --tls-key.
+    #[arg(long, value_name = "FILE", requires = "tls_key")]
+    tls_cert: Option<std::path::PathBuf>,
+    /// The private key of --tls-cert, PEM.
+    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    tls_key: Option<std::path::PathBuf>,
 }
 
 /// The format of `serve`'s log.
@@ -340,6 +346,13 @@ fn serve(args: ServeArgs) -> Result<()> {
         max_request_bytes: args.max_request_bytes,
         auth,
         log_sessions: true,
+        tls: match (&args.tls_cert, &args.tls_key) {
+            (Some(cert), Some(key)) => Some(
+                server::TlsIdentity::from_files(cert, key)
+                    .map_err(|e| anyhow::anyhow!("--tls-cert/--tls-key: {e}"))?,
+            ),
+            _ => None,
+        },
         metrics: match args.metrics_addr {
             Some(_) => Some(std::sync::Arc::new(
                 sph_cosim::service::metrics::Metrics::new().context("setting up the metrics")?,
@@ -389,10 +402,16 @@ fn serve(args: ServeArgs) -> Result<()> {
             println!("METRICS http://{at}/metrics");
         }
         std::io::stdout().flush()?;
+        if args.token_file.is_some() && options.tls.is_none() && !local.ip().is_loopback() {
+            tracing::warn!(
+                "the bearer token travels in plaintext off loopback; give --tls-cert and --tls-key"
+            );
+        }
         tracing::info!(
             address = %local,
             threads = rayon::current_num_threads(),
             auth = args.token_file.is_some(),
+            tls = options.tls.is_some(),
             "serving; Ctrl-C or SIGTERM stops"
         );
         server::serve(listener, options, shutdown)

@@ -31,6 +31,58 @@ pub struct ServerOptions {
     pub log_sessions: bool,
     /// Count calls, errors, sessions, particles and step times here (`serve --metrics-addr`).
     pub metrics: Option<Arc<super::metrics::Metrics>>,
+    /// Serve TLS (rustls) with this certificate chain and private key, PEM (`serve --tls-cert
+    /// FILE --tls-key FILE`); plaintext when absent.
+    pub tls: Option<TlsIdentity>,
+}
+
+/// A server's TLS certificate chain and private key, PEM.
+#[derive(Clone)]
+pub struct TlsIdentity {
+    /// The certificate chain, PEM.
+    pub cert_pem: Vec<u8>,
+    /// The private key, PEM.
+    pub key_pem: Vec<u8>,
+}
+
+impl TlsIdentity {
+    /// Reads the PEM files and checks that they make a TLS server configuration (the message
+    /// says what is wrong: no certificate, no key, a key that does not parse).
+    pub fn from_files(cert: &std::path::Path, key: &std::path::Path) -> Result<Self, String> {
+        let read = |p: &std::path::Path| {
+            std::fs::read(p).map_err(|e| format!("reading {}: {e}", p.display()))
+        };
+        let identity = Self {
+            cert_pem: read(cert)?,
+            key_pem: read(key)?,
+        };
+        Server::builder()
+            .tls_config(tonic::transport::ServerTlsConfig::new().identity(
+                tonic::transport::Identity::from_pem(&identity.cert_pem, &identity.key_pem),
+            ))
+            .map_err(|e| {
+                let why = std::error::Error::source(&e)
+                    .map(|s| s.to_string())
+                    .unwrap_or_default();
+                format!(
+                    "{} and {} do not make a TLS identity: {e} {why}",
+                    cert.display(),
+                    key.display()
+                )
+            })?;
+        Ok(identity)
+    }
+}
+
+impl std::fmt::Debug for TlsIdentity {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // The key stays out of logs.
+        write!(
+            f,
+            "TlsIdentity {{ cert: {} bytes, key: hidden }}",
+            self.cert_pem.len()
+        )
+    }
 }
 
 impl Default for ServerOptions {
@@ -41,6 +93,7 @@ impl Default for ServerOptions {
             auth: TokenAuth::default(),
             log_sessions: true,
             metrics: None,
+            tls: None,
         }
     }
 }
@@ -98,7 +151,13 @@ pub async fn serve(
     let cosim = CoSimulationServer::new(service)
         .max_decoding_message_size(options.max_request_bytes)
         .max_encoding_message_size(MAX_RESPONSE_BYTES);
-    let mut router = Server::builder()
+    let mut builder = Server::builder();
+    if let Some(tls) = &options.tls {
+        let identity = tonic::transport::Identity::from_pem(&tls.cert_pem, &tls.key_pem);
+        builder =
+            builder.tls_config(tonic::transport::ServerTlsConfig::new().identity(identity))?;
+    }
+    let mut router = builder
         .layer(tower::util::MapResponseLayer::new(contract_status_codes))
         .add_service(InterceptedService::new(cosim, check.clone()))
         .add_service(InterceptedService::new(health, check.clone()));

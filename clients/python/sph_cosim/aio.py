@@ -30,7 +30,7 @@ from .client import (
     SceneInfo,
     StepResult,
     _bearer,
-    _channel_options,
+    _channel,
     _ClientOperations,
     _decode_health_status,
     _encode_health_request,
@@ -62,11 +62,18 @@ async def _drive(client: "AsyncClient", op: "Operation[T]") -> T:
 class AsyncClient(_ClientOperations):
     """An asyncio connection to one sph-cosim server (arguments as :class:`sph_cosim.Client`)."""
 
-    def __init__(self, address: str, token: Optional[str] = None, timeout: Optional[float] = None) -> None:
+    def __init__(
+        self,
+        address: str,
+        token: Optional[str] = None,
+        timeout: Optional[float] = None,
+        tls: bool = False,
+        root_certificates: Optional[bytes] = None,
+    ) -> None:
         self.address = address
         self.timeout = timeout
         self._metadata = _bearer(token)
-        self._channel = grpc.aio.insecure_channel(address, options=_channel_options())
+        self._channel = _channel(grpc.aio, address, token, tls, root_certificates)
         self._stub = pb_grpc.CoSimulationStub(self._channel)
         self._session_class = AsyncSession
         self._health_check = self._channel.unary_unary(

@@ -267,18 +267,58 @@ def _bearer(token: Optional[str]) -> Tuple[Tuple[str, str], ...]:
     return (("authorization", f"Bearer {token}"),) if token else ()
 
 
+def _is_loopback(address: str) -> bool:
+    import ipaddress
+
+    host = address.rsplit(":", 1)[0].strip("[]")
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def _channel(grpc_module: Any, address: str, token: Optional[str], tls: bool, root_certificates: Optional[bytes]) -> Any:
+    """A channel of ``grpc_module`` (``grpc`` or ``grpc.aio``): TLS when ``tls`` or
+    ``root_certificates`` (PEM of the CAs to trust; the system's when None), else plaintext, with a
+    warning when a token would travel in plaintext off loopback."""
+    import warnings
+
+    secure = tls or root_certificates is not None
+    if token and not secure and not _is_loopback(address):
+        warnings.warn(
+            f"the bearer token travels in plaintext to {address}; connect with tls=True "
+            "(and root_certificates=...) to a server started with --tls-cert/--tls-key",
+            stacklevel=3,
+        )
+    if secure:
+        credentials = grpc.ssl_channel_credentials(root_certificates=root_certificates)
+        return grpc_module.secure_channel(address, credentials, options=_channel_options())
+    return grpc_module.insecure_channel(address, options=_channel_options())
+
+
 class Client(_ClientOperations):
     """A connection to one sph-cosim server.
 
     ``address`` is ``host:port``; ``token`` is sent as ``authorization: Bearer <token>`` on every call
-    (for a server started with ``--token-file``); ``timeout`` (seconds) bounds each call.
+    (for a server started with ``--token-file``); ``timeout`` (seconds) bounds each call. ``tls=True``
+    or ``root_certificates`` (PEM bytes of the CAs to trust) connects with TLS to a server started
+    with ``--tls-cert``/``--tls-key``; a token sent in plaintext off loopback gives a warning.
     """
 
-    def __init__(self, address: str, token: Optional[str] = None, timeout: Optional[float] = None) -> None:
+    def __init__(
+        self,
+        address: str,
+        token: Optional[str] = None,
+        timeout: Optional[float] = None,
+        tls: bool = False,
+        root_certificates: Optional[bytes] = None,
+    ) -> None:
         self.address = address
         self.timeout = timeout
         self._metadata = _bearer(token)
-        self._channel = grpc.insecure_channel(address, options=_channel_options())
+        self._channel = _channel(grpc, address, token, tls, root_certificates)
         self._stub = pb_grpc.CoSimulationStub(self._channel)
         self._session_class = Session
         # grpc.health.v1.Health/Check, encoded here (see _encode_health_request).

@@ -325,3 +325,52 @@ def test_the_metrics_endpoint_counts_calls_errors_sessions_particles_and_step_ti
         assert re.search(r"^sph_cosim_sessions 0$", scrape(), re.M)
     finally:
         assert srv.stop() == 0
+
+
+def test_tls_with_a_certificate_made_here_and_plaintext_or_wrong_ca_clients_refused(tmp_path) -> None:
+    import trustme
+
+    from sph_cosim import Unavailable
+
+    ca = trustme.CA()
+    cert = ca.issue_cert("127.0.0.1")
+    cert_file, key_file = tmp_path / "server.pem", tmp_path / "server.key"
+    cert.private_key_pem.write_to_path(str(key_file))
+    cert.cert_chain_pems[0].write_to_path(str(cert_file))
+    srv = Server(extra=["--tls-cert", str(cert_file), "--tls-key", str(key_file)])
+    try:
+        with Client(srv.address, root_certificates=ca.cert_pem.bytes(), timeout=30) as c:
+            assert c.health() == "SERVING"
+            with tiny(c) as s:
+                assert s.step(s.suggested_step).time > 0
+        with Client(srv.address, timeout=3) as plain, pytest.raises(Unavailable):
+            plain.health()
+        other = trustme.CA()
+        with Client(srv.address, root_certificates=other.cert_pem.bytes(), timeout=3) as wrong:
+            with pytest.raises(Unavailable):
+                wrong.health()
+    finally:
+        assert srv.stop() == 0
+    # A key that does not belong: refused before listening, with the reason.
+    bad = tmp_path / "bad.key"
+    bad.write_text("not a key")
+    import subprocess
+
+    from conftest import server_binary
+
+    r = subprocess.run(
+        [str(server_binary()), "serve", "--addr", "127.0.0.1:0", "--tls-cert", str(cert_file), "--tls-key", str(bad)],
+        capture_output=True, text=True, timeout=30,
+    )
+    assert r.returncode != 0 and "LISTENING" not in r.stdout
+    assert "--tls-cert/--tls-key" in r.stderr, r.stderr
+
+
+def test_a_token_in_plaintext_off_loopback_warns() -> None:
+    with pytest.warns(UserWarning, match="plaintext"):
+        Client("192.0.2.1:50051", token="t0ken").close()  # a documentation address; no call is made
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        Client("127.0.0.1:50051", token="t0ken").close()
