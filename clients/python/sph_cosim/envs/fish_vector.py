@@ -2,7 +2,9 @@
 
 Made by ``gym.make_vec("sph_cosim/FishSwim-v0", num_envs=N, vectorization_mode="vector_entry_point",
 address=...)`` (the default mode for this id), with the keyword arguments of
-:class:`~sph_cosim.envs.fish.FishSwimEnv`. Each sub-environment is a ``FishSwimEnv`` with its own
+:class:`~sph_cosim.envs.fish.FishSwimEnv`; ``addresses=[...]`` instead of ``address`` places fish
+``i`` on server ``i mod len(addresses)`` (servers of a :class:`~sph_cosim.cluster.ServerPool` on any
+Ray node), with one ``StepMany`` per server per step, the calls in flight together. Each sub-environment is a ``FishSwimEnv`` with its own
 session; one ``step`` sends all the communication steps in one ``StepMany`` call, which the server
 runs concurrently, so the transitions are bit for bit those of ``N`` single environments given the
 same actions.
@@ -24,6 +26,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..client import Client
+from ..cluster import _step_groups
 from .fish import FishSwimEnv
 
 
@@ -35,21 +38,27 @@ class FishSwimVectorEnv(VectorEnv):
     def __init__(
         self,
         num_envs: int,
-        address: str,
+        address: Optional[str] = None,
         token: Optional[str] = None,
         timeout: Optional[float] = 600.0,
         render_mode: Optional[str] = None,
+        addresses: Optional[Sequence[str]] = None,
         **kwargs: Any,
     ) -> None:
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, not {num_envs!r}")
+        servers = list(addresses) if addresses else ([address] if address else [])
+        if not servers:
+            raise ValueError("give the server's address (or addresses=[...] for fish on several servers)")
         self.num_envs = int(num_envs)
         self.render_mode = render_mode
-        self._client = Client(address, token=token, timeout=timeout)
+        # Fish i lives on servers[i % len(servers)]; each server gets one StepMany per step.
+        self._clients = {a: Client(a, token=token, timeout=timeout) for a in dict.fromkeys(servers)}
         self.envs: List[FishSwimEnv] = []
         try:
-            for _ in range(self.num_envs):
-                self.envs.append(FishSwimEnv(address, client=self._client, render_mode=render_mode, **kwargs))
+            for i in range(self.num_envs):
+                a = servers[i % len(servers)]
+                self.envs.append(FishSwimEnv(a, client=self._clients[a], render_mode=render_mode, **kwargs))
         except Exception:
             self.close()
             raise
@@ -86,9 +95,11 @@ class FishSwimVectorEnv(VectorEnv):
         # Check every action before anything is sent: a bad one changes no session.
         inputs = [None if self._autoreset[i] else env._inputs(actions[i]) for i, env in enumerate(self.envs)]
         stepping = [i for i, x in enumerate(inputs) if x is not None]
-        results = self._client.step_many(
-            [(self.envs[i]._session, self.control_dt, inputs[i]) for i in stepping]  # type: ignore[misc]
-        ) if stepping else []
+        entries = [(self.envs[i]._session, self.control_dt, inputs[i]) for i in stepping]
+        groups: Dict[Client, List[int]] = {}
+        for k, i in enumerate(stepping):
+            groups.setdefault(self.envs[i]._client, []).append(k)
+        results = _step_groups(entries, groups) if stepping else []
         by_env = dict(zip(stepping, results))
         obs = np.zeros((self.num_envs, *self.single_observation_space.shape), dtype=self.single_observation_space.dtype)
         rewards = np.zeros(self.num_envs, dtype=np.float64)
@@ -113,4 +124,5 @@ class FishSwimVectorEnv(VectorEnv):
     def close_extras(self, **kwargs: Any) -> None:
         for env in self.envs:
             env.close()
-        self._client.close()
+        for c in self._clients.values():
+            c.close()
