@@ -27,16 +27,8 @@ const FISH_ROUNDS: usize = 3;
 
 type Error = Box<dyn std::error::Error>;
 
-fn tiny_source() -> String {
-    sph_cosim::scene::apply_overrides(
-        sph_cosim::scene::builtin_source("elliptical_drop").unwrap_or_default(),
-        &[
-            "resolution.particles=6".to_string(),
-            "initial.strain_rate=0.0".to_string(),
-        ],
-    )
-    .unwrap_or_default()
-}
+mod common;
+use common::tiny_source;
 
 fn median(mut d: Vec<Duration>) -> Duration {
     d.sort();

@@ -18,16 +18,8 @@ use sph_cosim::session::Simulation;
 const WARMUP: usize = 200;
 const SAMPLES: usize = 3000;
 
-fn tiny_source() -> String {
-    sph_cosim::scene::apply_overrides(
-        sph_cosim::scene::builtin_source("elliptical_drop").unwrap_or_default(),
-        &[
-            "resolution.particles=6".to_string(),
-            "initial.strain_rate=0.0".to_string(),
-        ],
-    )
-    .unwrap_or_default()
-}
+mod common;
+use common::tiny_source;
 
 fn percentile(sorted: &[Duration], q: f64) -> Duration {
     sorted[((sorted.len() - 1) as f64 * q).round() as usize]
