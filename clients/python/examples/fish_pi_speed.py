@@ -25,7 +25,7 @@ import sph_cosim  # noqa: F401  registers sph_cosim/FishSwim-v0
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--address", default="127.0.0.1:50051")
-    p.add_argument("--target", type=float, default=0.08, help="target surge speed (L per T; fish_control cruises at about 0.14 at f = 1)")
+    p.add_argument("--target", type=float, default=0.08, help="target surge speed (L per T; the free fish_control fish reaches 0.07 at f = 1 after 14 periods, 0.13 at f = 1.4)")
     p.add_argument("--periods", type=float, default=30.0, help="simulated undulation periods (30 settle the loop within 3 %% of 0.08 at 20 per L)")
     p.add_argument("--resolution", type=int, default=None, help="particles per body length (scene default)")
     p.add_argument("--kp", type=float, default=8.0, help="proportional gain (Hz per unit speed error)")

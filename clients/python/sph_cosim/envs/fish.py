@@ -17,9 +17,10 @@ period (``<body>.froude_efficiency``, between 0 and 1) minus the same tracking p
 ``speed_weight``.
 
 ``target_speed`` is in the scene's units of length per time: for ``fish_control`` (L = 1, T = 1)
-body lengths per undulation period. The default, 0.08 L/T, is a little above half of what the
-fish cruises at with its initial inputs (about 0.14 L/T at f = 1, 20 per L), within reach of a
-controller that can raise the frequency to its bound.
+body lengths per undulation period. The default, 0.08 L/T, is above what the fish (all three DOFs
+free) reaches with its initial inputs (0.07 L/T after 14 periods at f = 1, 20 per L) and below
+what it reaches at f = 1.4 (0.13 L/T at 12 periods): within reach of a controller that raises the
+frequency.
 
 Actions outside the declared bounds are rejected with a ``ValueError`` (``out_of_bounds="reject"``,
 the default) or clipped to them (``out_of_bounds="clip"``, for policies whose outputs are not
