@@ -216,7 +216,7 @@ impl FmuInstance {
         let mut needs_engine = false;
         for &vr in vrs {
             let v = self.variable(vr)?;
-            if v.causality == Causality::Output && vr != 0 {
+            if v.causality == Causality::Output && !v.is_time() {
                 needs_engine = true;
             }
         }
@@ -235,12 +235,10 @@ impl FmuInstance {
                 }
             }
             None => {
+                // Only parameters, inputs and the time (0 before the start) get here.
                 for (out, &vr) in values.iter_mut().zip(vrs) {
-                    *out = if vr == 0 {
-                        0.0
-                    } else {
-                        self.pending[vr as usize]
-                    };
+                    let time = self.variables.get(vr).is_some_and(Variable::is_time);
+                    *out = if time { 0.0 } else { self.pending[vr as usize] };
                 }
             }
         }
@@ -265,7 +263,7 @@ impl FmuInstance {
                 for &(vr, x) in &pairs {
                     let v = self.variable(vr)?;
                     match v.causality {
-                        Causality::Output if vr == 0 => {
+                        Causality::Output if v.is_time() => {
                             return Err(FmiError::error(
                                 "fmi3SetFloat64: `time` is the independent variable and cannot be set",
                             ))

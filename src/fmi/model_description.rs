@@ -104,7 +104,7 @@ fn base_unit(unit: &str) -> Option<[i32; 4]> {
 /// FMI causality and variability of a variable (time is the independent variable).
 fn causality_and_variability(v: &Variable) -> (&'static str, &'static str) {
     match v.causality {
-        Causality::Output if v.value_reference == 0 => ("independent", "continuous"),
+        Causality::Output if v.is_time() => ("independent", "continuous"),
         Causality::Output => ("output", "continuous"),
         Causality::Input => ("input", "continuous"),
         Causality::Parameter if v.tunable => ("parameter", "tunable"),

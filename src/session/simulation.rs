@@ -537,13 +537,18 @@ impl Simulation {
 
     /// A held state as the versioned bytes of [`Self::export`] (FMI's fmi3SerializeFMUState).
     pub fn export_held(&self, held: &HeldState) -> Vec<u8> {
+        self.encode_state(&held.0.values, held.0.solver.clone())
+    }
+
+    /// The versioned bytes of this scene with the non-output `values` and the solver state.
+    fn encode_state(&self, values: &[Real], solver: SolverState) -> Vec<u8> {
         let values = self
             .variables
             .all()
             .iter()
             .filter(|v| v.causality != Causality::Output)
             .filter_map(|v| {
-                let x = held.0.values.get(v.value_reference as usize)?;
+                let x = values.get(v.value_reference as usize)?;
                 Some((v.value_reference, *x))
             })
             .collect();
@@ -551,7 +556,7 @@ impl Simulation {
             producer: format!("{} {}", env!("CARGO_PKG_NAME"), env!("CARGO_PKG_VERSION")),
             scene: self.source.clone(),
             values,
-            solver: held.0.solver.clone(),
+            solver,
         })
     }
 
@@ -577,17 +582,7 @@ impl Simulation {
         }
         let mut values = self.initial.values.clone();
         for &(vr, x) in &state.values {
-            let v = self.variables.get(vr).ok_or_else(|| {
-                SessionError::InvalidArgument(format!(
-                    "state: value reference {vr} is not a variable of its scene"
-                ))
-            })?;
-            if v.causality == Causality::Output {
-                return Err(SessionError::InvalidArgument(format!(
-                    "state: holds a value for the output `{}`",
-                    v.name
-                )));
-            }
+            stored_variable(&self.variables, vr)?;
             values[vr as usize] = x;
         }
         self.check_fixed_parameters(&values)?;
@@ -624,19 +619,7 @@ impl Simulation {
 
     /// The whole state as versioned bytes ([`snapshot`]).
     pub fn export(&self) -> Vec<u8> {
-        let values = self
-            .variables
-            .all()
-            .iter()
-            .filter(|v| v.causality != Causality::Output)
-            .map(|v| (v.value_reference, self.values[v.value_reference as usize]))
-            .collect();
-        snapshot::encode(&ExportedState {
-            producer: format!("{} {}", env!("CARGO_PKG_NAME"), env!("CARGO_PKG_VERSION")),
-            scene: self.source.clone(),
-            values,
-            solver: self.solver.state(),
-        })
+        self.encode_state(&self.values, self.solver.state())
     }
 
     /// The state of a solver run outside a session (`run --checkpoint`) as the same versioned bytes
@@ -673,20 +656,10 @@ impl Simulation {
         let mut parameters = Vec::new();
         let mut inputs = Vec::new();
         for &(vr, x) in &state.values {
-            let v = table.get(vr).ok_or_else(|| {
-                SessionError::InvalidArgument(format!(
-                    "state: value reference {vr} is not a variable of its scene"
-                ))
-            })?;
+            let v = stored_variable(&table, vr)?;
             match v.causality {
                 Causality::Parameter => parameters.push((v.name.clone(), x)),
-                Causality::Input => inputs.push((vr, x)),
-                Causality::Output => {
-                    return Err(SessionError::InvalidArgument(format!(
-                        "state: holds a value for the output `{}`",
-                        v.name
-                    )))
-                }
+                _ => inputs.push((vr, x)),
             }
         }
         let mut sim = Self::new(&state.scene, &parameters, max_particles)?;
@@ -996,6 +969,23 @@ fn body_value(
         BodyQuantity::MeanPower => swim(|w| w.propulsion.mean_power),
         BodyQuantity::MeanSpeed => swim(|w| w.propulsion.mean_speed),
     }
+}
+
+/// The variable of a value in an exported state: INVALID_ARGUMENT for a reference the scene does
+/// not have, or an output (a state holds parameters and inputs only).
+fn stored_variable(table: &VariableTable, vr: u32) -> Result<&Variable, SessionError> {
+    let v = table.get(vr).ok_or_else(|| {
+        SessionError::InvalidArgument(format!(
+            "state: value reference {vr} is not a variable of its scene"
+        ))
+    })?;
+    if v.causality == Causality::Output {
+        return Err(SessionError::InvalidArgument(format!(
+            "state: holds a value for the output `{}`",
+            v.name
+        )));
+    }
+    Ok(v)
 }
 
 fn causality_name(c: Causality) -> &'static str {

@@ -324,6 +324,11 @@ pub struct Variable {
 }
 
 impl Variable {
+    /// Whether this is the simulated time, FMI's independent variable.
+    pub fn is_time(&self) -> bool {
+        matches!(self.binding, Binding::Output(EngineOutput::Time))
+    }
+
     /// An engine output: unbounded, not tunable, its unit from `o`; the value reference is
     /// assigned by the table.
     fn output(name: String, o: EngineOutput, description: String) -> Self {

@@ -29,15 +29,10 @@ from .client import (
     Operation,
     SceneInfo,
     StepResult,
-    _bearer,
-    _channel,
     _ClientOperations,
-    _decode_health_status,
-    _encode_health_request,
     _SessionOperations,
 )
 from .errors import SphCosimError, StepDiscarded, StepFailed, from_rpc_error
-from .v1 import cosim_pb2_grpc as pb_grpc
 
 T = TypeVar("T")
 
@@ -70,17 +65,7 @@ class AsyncClient(_ClientOperations):
         tls: bool = False,
         root_certificates: Optional[bytes] = None,
     ) -> None:
-        self.address = address
-        self.timeout = timeout
-        self._metadata = _bearer(token)
-        self._channel = _channel(grpc.aio, address, token, tls, root_certificates)
-        self._stub = pb_grpc.CoSimulationStub(self._channel)
-        self._session_class = AsyncSession
-        self._health_check = self._channel.unary_unary(
-            "/grpc.health.v1.Health/Check",
-            request_serializer=_encode_health_request,
-            response_deserializer=_decode_health_status,
-        )
+        self._connect(grpc.aio, AsyncSession, address, token, timeout, tls, root_certificates)
 
     async def _call(self, method: Callable[..., Any], request: Any) -> Any:
         try:

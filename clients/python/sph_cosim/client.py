@@ -14,6 +14,7 @@ model description the server sent at ``init``.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 from typing import Any, Callable, Dict, Generator, Iterable, List, Mapping, Optional, Sequence, Tuple, TypeVar
 
@@ -219,6 +220,30 @@ class _ClientOperations:
     _stub: Any
     _session_class: Any
 
+    def _connect(
+        self,
+        grpc_module: Any,
+        session_class: Any,
+        address: str,
+        token: Optional[str],
+        timeout: Optional[float],
+        tls: bool,
+        root_certificates: Optional[bytes],
+    ) -> None:
+        """The channel (of ``grpc`` or ``grpc.aio``), its stub and the health check."""
+        self.address = address
+        self.timeout = timeout
+        self._metadata = _bearer(token)
+        self._channel = _channel(grpc_module, address, token, tls, root_certificates)
+        self._stub = pb_grpc.CoSimulationStub(self._channel)
+        self._session_class = session_class
+        # grpc.health.v1.Health/Check, encoded here (see _encode_health_request).
+        self._health_check = self._channel.unary_unary(
+            "/grpc.health.v1.Health/Check",
+            request_serializer=_encode_health_request,
+            response_deserializer=_decode_health_status,
+        )
+
     def _method(self, name: str) -> Any:
         return getattr(self._stub, name) if hasattr(self._stub, name) else getattr(self, name)
 
@@ -257,6 +282,29 @@ class _ClientOperations:
     def _health(self, service: str) -> "Operation[str]":
         status = yield ("_health_check", service)
         return _HEALTH_STATUS.get(status, f"UNKNOWN({status})")
+
+
+def _step_groups(steps: Sequence[Any], groups: Mapping[Client, List[int]]) -> List[Any]:
+    """One ``StepMany`` per client for the entries ``groups`` gives it, the calls in threads; a call
+    that fails raises its error here."""
+    out: List[Any] = [None] * len(steps)
+    errors: List[BaseException] = []
+
+    def run(client: Client, ks: List[int]) -> None:
+        try:
+            for k, r in zip(ks, client.step_many([steps[k] for k in ks])):
+                out[k] = r
+        except BaseException as e:  # noqa: BLE001  re-raised below, in the caller's thread
+            errors.append(e)
+
+    threads = [threading.Thread(target=run, args=(c, ks)) for c, ks in groups.items()]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    if errors:
+        raise errors[0]
+    return out
 
 
 def _channel_options() -> List[Tuple[str, int]]:
@@ -315,18 +363,7 @@ class Client(_ClientOperations):
         tls: bool = False,
         root_certificates: Optional[bytes] = None,
     ) -> None:
-        self.address = address
-        self.timeout = timeout
-        self._metadata = _bearer(token)
-        self._channel = _channel(grpc, address, token, tls, root_certificates)
-        self._stub = pb_grpc.CoSimulationStub(self._channel)
-        self._session_class = Session
-        # grpc.health.v1.Health/Check, encoded here (see _encode_health_request).
-        self._health_check = self._channel.unary_unary(
-            "/grpc.health.v1.Health/Check",
-            request_serializer=_encode_health_request,
-            response_deserializer=_decode_health_status,
-        )
+        self._connect(grpc, Session, address, token, timeout, tls, root_certificates)
 
     def _call(self, method: Callable[..., T], request: Any) -> T:
         try:

@@ -30,7 +30,7 @@ import subprocess
 import threading
 from typing import Any, Dict, List, Mapping, Optional, Sequence
 
-from .client import Client, Session
+from .client import Client, Session, _step_groups
 
 #: A closed loopback port: HTTP requests that Ray's helpers make on their own (the cloud metadata
 #: probe, usage reports) go there and fail at once instead of leaving the machine.
@@ -184,26 +184,3 @@ def rollout(
     with Client(address) as c, c.init(scene=scene, overrides=list(overrides)) as s:
         h = s.suggested_step if step_size is None else step_size
         return [s.step(h, inputs=dict(x)).outputs for x in inputs]
-
-
-def _step_groups(steps: Sequence[Any], groups: Mapping[Client, List[int]]) -> List[Any]:
-    """One ``StepMany`` per client for the entries ``groups`` gives it, the calls in threads; a call
-    that fails raises its error here."""
-    out: List[Any] = [None] * len(steps)
-    errors: List[BaseException] = []
-
-    def run(client: Client, ks: List[int]) -> None:
-        try:
-            for k, r in zip(ks, client.step_many([steps[k] for k in ks])):
-                out[k] = r
-        except BaseException as e:  # noqa: BLE001  re-raised below, in the caller's thread
-            errors.append(e)
-
-    threads = [threading.Thread(target=run, args=(c, ks)) for c, ks in groups.items()]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    if errors:
-        raise errors[0]
-    return out

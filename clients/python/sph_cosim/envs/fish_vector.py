@@ -25,8 +25,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..client import Client
-from ..cluster import _step_groups
+from ..client import Client, _step_groups
 from .fish import FishSwimEnv
 
 
