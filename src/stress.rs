@@ -363,11 +363,12 @@ pub fn cases() -> Vec<StressCase> {
     });
     v.push(StressCase {
         probe: Some([5.366 - 0.05, 0.2]),
-        // Quick (20 per a): runs through the impact and the run-up (c0 = 40 sqrt(g H)). Full (80 per
+        // Quick (20 per a): runs through the impact and the run-up (c0 = 50 sqrt(g H)). Full (80 per
         // a): passes the impact; a particle of the sheet that runs up the far wall at about 17 m/s
-        // passes the density guard at t ≈ 1.13 (docs/stability.md, "The dam break at any
-        // resolution"; before the tension changes there, the falling top corner stopped it at
-        // t ≈ 0.12).
+        // passes the density guard at t ≈ 1.16 by 0.1012, even with the sheet's gradient bound,
+        // where `validate` (other step sizes) runs to t sqrt(g/a) = 8 (docs/stability.md, "The dam
+        // break at any resolution"; before the tension changes there, the falling top corner
+        // stopped it at t ≈ 0.12).
         expect: (Expect::Stable, Expect::CleanStop),
         ..base(
             "dam_break_impact",
@@ -454,7 +455,7 @@ fn recorded(name: &str) -> Option<(Claim, Claim)> {
         "fish_bias_max" => (stable(0.012, 0.041), stable(0.019, 0.14)),
         "fish_step_tenth" => (stable(0.0022, 0.0093), stable(0.0098, 0.034)),
         "fish_step_hundredfold" => (stable(0.005, 0.033), stable(0.013, 0.14)),
-        "dam_break_impact" => (stable(0.015, 0.11), stop(1.13, 0.084, 0.19)),
+        "dam_break_impact" => (stable(0.022, 0.09), stop(1.16, 0.036, 0.11)),
         // Amplitude and frequency at their upper bounds, wavelength at its lower bound: the
         // fastest and most bent corners (docs/stability.md).
         "fish_corner_a1_f1_l0_b0" => (stable(0.022, 0.042), stable(0.059, 0.32)),

@@ -9,6 +9,7 @@ use crate::sph::momentum::TensileControl;
 use crate::sph::neighbors::SearchBox;
 use crate::sph::particles::ParticleSet;
 use crate::sph::rates::RateTerms;
+use crate::sph::renormalisation::GradientLambda;
 use crate::sph::shifting::ShiftingParams;
 use crate::sph::FluidParams;
 
@@ -116,6 +117,10 @@ impl Scene {
         Pipeline {
             periodic: self.domain.periodic,
             renormalisation: gradient_correction || free_surface,
+            density_gradient_lambda: n
+                .density_gradient_lambda
+                .filter(|_| gradient_correction)
+                .map(|[plain, full]| GradientLambda { plain, full }),
             free_surface,
             terms: RateTerms {
                 delta,

@@ -367,6 +367,11 @@ pub struct NumericsSection {
     pub delta: Real,
     /// Renormalised density-gradient correction in ψ_ij (δ+-SPH).
     pub density_gradient_correction: bool,
+    /// `[λ_lo, λ_hi]`: renormalise the δ-term's density gradient only where λ_i ≥ λ_hi, not at all
+    /// where λ_i ≤ λ_lo, blended between (`sph::renormalisation::density_gradient_matrix`; a
+    /// choice beyond spec §3 for thin sheets and jets, docs/stability.md). Default: none, the
+    /// spec's correction everywhere.
+    pub density_gradient_lambda: Option<[Real; 2]>,
     /// Artificial viscosity α of the δ-SPH momentum equation (Antuono et al. 2010): the viscous
     /// term takes ν + α h c0 / 8 (`sph::FluidParams::viscous_nu`). Default 0: the spec's laminar
     /// viscosity alone (no built-in scene sets it; docs/stability.md, "The dam break at any
@@ -418,6 +423,7 @@ impl Default for NumericsSection {
             cfl: None,
             delta: 0.1,
             density_gradient_correction: true,
+            density_gradient_lambda: None,
             artificial_viscosity: 0.0,
             tic: true,
             tensile_control: None,
@@ -838,6 +844,31 @@ mod tests {
             .unwrap_err()
             .to_string();
             assert!(e.contains("artificial_viscosity"), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn density_gradient_lambda_reaches_the_pipeline_and_is_checked() {
+        let dam = Scene::load("dam_break", &[]).unwrap();
+        let b = dam.pipeline().density_gradient_lambda.unwrap();
+        assert_eq!((b.plain, b.full), (0.2, 0.4));
+        // Off by default, and off without the gradient correction it bounds.
+        let tank = Scene::load("hydrostatic", &[]).unwrap();
+        assert_eq!(tank.pipeline().density_gradient_lambda, None);
+        let plain = Scene::load(
+            "dam_break",
+            &["numerics.density_gradient_correction=false".into()],
+        )
+        .unwrap();
+        assert_eq!(plain.pipeline().density_gradient_lambda, None);
+        for bad in ["[0.5, 0.4]", "[-0.1, 0.4]", "[0.2, 1.5]", "[0.3, 0.3]"] {
+            let e = Scene::load(
+                "dam_break",
+                &[format!("numerics.density_gradient_lambda={bad}")],
+            )
+            .unwrap_err()
+            .to_string();
+            assert!(e.contains("density_gradient_lambda"), "{bad}: {e}");
         }
     }
 

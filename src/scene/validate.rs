@@ -193,6 +193,19 @@ impl Scene {
         unit_interval("numerics.delta", n.delta)?;
         positive("numerics.shifting_coefficient", n.shifting_coefficient)?;
         unit_interval("numerics.artificial_viscosity", n.artificial_viscosity)?;
+        if let Some([plain, full]) = n.density_gradient_lambda {
+            if !(plain.is_finite()
+                && full.is_finite()
+                && 0.0 <= plain
+                && plain < full
+                && full <= 1.0)
+            {
+                return Err(invalid(
+                    "numerics.density_gradient_lambda",
+                    format!("must be [lo, hi] with 0 <= lo < hi <= 1 (got [{plain}, {full}])"),
+                ));
+            }
+        }
         non_negative("numerics.shifting_r", n.shifting_r)?;
         if !(0..=16).contains(&n.shifting_n) {
             return Err(invalid(

@@ -5,6 +5,7 @@ use serde::Serialize;
 use super::integrator::Integrator;
 use crate::sph::momentum::TensileControl;
 use crate::sph::rates::RateTerms;
+use crate::sph::renormalisation::GradientLambda;
 use crate::sph::shifting::ShiftingParams;
 
 /// When a pass runs.
@@ -98,6 +99,8 @@ pub struct Pipeline {
     pub periodic: [bool; 2],
     /// The renormalisation loop (L_i, ⟨∇ρ⟩ᴸ, λ): needed by the gradient correction or a free surface.
     pub renormalisation: bool,
+    /// Where the δ-term's density gradient is renormalised, by λ_i (`None`: everywhere, spec §3).
+    pub density_gradient_lambda: Option<GradientLambda>,
     /// Free-surface detection and the free-surface treatment of shifting.
     pub free_surface: bool,
     /// Terms of the continuity and momentum equations.
@@ -277,7 +280,16 @@ impl Pipeline {
                 "renormalisation",
                 EveryStage,
                 Executor::Renormalisation,
-                "L_i = [sum r_ji (x) grad W V_j]^-1, <grad rho>^L_i, lambda_i (spec 3, 6); records the pairs within the support and -W'/r for the rates loop".into(),
+                format!(
+                    "L_i = [sum r_ji (x) grad W V_j]^-1, <grad rho>^L_i{}, lambda_i (spec 3, 6); records the pairs within the support and -W'/r for the rates loop",
+                    match self.density_gradient_lambda {
+                        Some(b) => format!(
+                            " (with I for lambda_i <= {}, blended up to L_i at {})",
+                            b.plain, b.full
+                        ),
+                        None => String::new(),
+                    }
+                ),
             );
             if self.solids.is_some() && self.terms.gradient_correction && self.terms.delta.is_some()
             {
@@ -486,6 +498,7 @@ mod tests {
         let pipe = Pipeline {
             periodic: [true, false],
             renormalisation: true,
+            density_gradient_lambda: None,
             free_surface: true,
             terms: RateTerms {
                 delta: Some(0.1),

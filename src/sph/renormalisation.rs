@@ -5,6 +5,9 @@
 //! ⟨∇ρ⟩ᴸ_i = L_i Σ_j (ρ_j − ρ_i) ∇_i W_ij V_j   (L_i factors out of the sum, so one loop serves both)
 //! λ_i = smallest eigenvalue of L_i⁻¹;  ν_i = −L_i Σ_j ∇_i W_ij V_j (points out of the fluid).
 //! Where det L_i⁻¹ < [`MIN_DETERMINANT`] (isolated or splashing particles) L_i = I.
+//! Optionally (`numerics.density_gradient_lambda = [λ_lo, λ_hi]`) the density gradient takes L_i
+//! only where the support spans both directions: L_i amplifies by up to 1/λ_i, so for λ_i ≤ λ_lo
+//! it uses I, and up to λ_hi a blend of the two ([`density_gradient_matrix`]).
 
 use rayon::iter::Either;
 use rayon::prelude::*;
@@ -22,6 +25,34 @@ use crate::math::{Matrix, Real, Vector};
 /// free surface has det ≈ 0.5, a particle with one or two neighbours far less).
 pub const MIN_DETERMINANT: Real = 0.05;
 
+/// Where the δ-term's density gradient is renormalised, by λ_i (a choice beyond spec §3, off by
+/// default): I at or below `plain`, L_i at or above `full`, linearly blended between, so no
+/// particle's δ-term jumps as its λ_i crosses a bound. For the thin sheets and spray of a breaking
+/// flow, where a support that is nearly one-dimensional makes L_i amplify the gradient across it
+/// by 1/λ_i (docs/stability.md, "The dam break at any resolution").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GradientLambda {
+    /// At or below this λ_i: not renormalised.
+    pub plain: Real,
+    /// At or above this λ_i: fully renormalised.
+    pub full: Real,
+}
+
+/// The matrix that renormalises ⟨∇ρ⟩ᴸ_i: L_i without bounds or for λ_i ≥ `full`, I for
+/// λ_i ≤ `plain`, and w L_i + (1 − w) I between, w = (λ_i − plain)/(full − plain).
+#[inline]
+pub fn density_gradient_matrix(l: &Matrix, lambda: Real, bounds: Option<GradientLambda>) -> Matrix {
+    let Some(b) = bounds else {
+        return *l;
+    };
+    let w = ((lambda - b.plain) / (b.full - b.plain)).clamp(0.0, 1.0);
+    if w >= 1.0 {
+        *l
+    } else {
+        l * w + Matrix::identity() * (1.0 - w)
+    }
+}
+
 /// Per-particle results of the renormalisation loop.
 #[derive(Debug, Default, Clone)]
 pub struct Renormalisation {
@@ -33,6 +64,9 @@ pub struct Renormalisation {
     pub normal: Vec<Vector>,
     /// L_i, kept only when [`Self::resize`] was asked to (free-surface detection needs it).
     pub l: Vec<Matrix>,
+    /// Where the density gradient is renormalised (`numerics.density_gradient_lambda`; `None`:
+    /// everywhere, spec §3).
+    pub gradient_lambda: Option<GradientLambda>,
 }
 
 impl Renormalisation {
@@ -128,6 +162,7 @@ fn row_sums<M: Metric>(
     metric: &M,
     list: &NeighbourList,
     fields: &[Record],
+    gradient_lambda: Option<GradientLambda>,
     row: SupportRowMut<'_>,
 ) -> RowSums {
     let support2 = Lanes::splat(kernel.support() * kernel.support());
@@ -163,7 +198,14 @@ fn row_sums<M: Metric>(
     let m = Matrix::new(sum(m00), m01, m01, sum(m11));
     let (g, s) = (g.reduce_add(), s.reduce_add());
     let l = renormalisation_matrix(&m);
-    (l, l * g, smallest_eigenvalue(&m), -(l * s), pairs as u64)
+    let lambda = smallest_eigenvalue(&m);
+    (
+        l,
+        density_gradient_matrix(&l, lambda, gradient_lambda) * g,
+        lambda,
+        -(l * s),
+        pairs as u64,
+    )
 }
 
 /// The `renormalisation` pass for the first `n` particles of `out` (the fluid, when ghosts follow:
@@ -181,6 +223,7 @@ pub fn renormalise_first<M: Metric>(
     support: &mut SupportPairs,
 ) -> u64 {
     support.size_for(n, list.stride());
+    let gradient_lambda = out.gradient_lambda;
     let matrices = if out.l.is_empty() {
         Either::Left((0..n).into_par_iter().map(|_| None))
     } else {
@@ -195,7 +238,8 @@ pub fn renormalise_first<M: Metric>(
         .enumerate()
         .with_min_len(256)
         .map(|(i, ((((grad, lambda), normal), l_out), row))| {
-            let (l, gr, la, nu, pairs) = row_sums(i, n, kernel, metric, list, fields, row);
+            let (l, gr, la, nu, pairs) =
+                row_sums(i, n, kernel, metric, list, fields, gradient_lambda, row);
             (*grad, *lambda, *normal) = (gr, la, nu);
             if let Some(l_out) = l_out {
                 *l_out = l;
@@ -298,5 +342,33 @@ mod tests {
         let m = Matrix::new(1.0, 1.0, 1.0, 1.0);
         assert!(smallest_eigenvalue(&m).abs() < 1e-15);
         assert_eq!(renormalisation_matrix(&m), Matrix::identity());
+    }
+
+    #[test]
+    fn density_gradient_bounds_renormalise_only_where_the_support_spans_both_directions() {
+        // A sheet thinner than the support: L⁻¹ = diag(1, 0.1), so L would amplify the gradient across it
+        // tenfold.
+        let sheet = Matrix::new(1.0, 0.0, 0.0, 0.1);
+        let l = renormalisation_matrix(&sheet);
+        assert_eq!(l, Matrix::new(1.0, 0.0, 0.0, 10.0));
+        let lambda = smallest_eigenvalue(&sheet);
+        let bounds = Some(GradientLambda {
+            plain: 0.2,
+            full: 0.4,
+        });
+        assert_eq!(density_gradient_matrix(&l, lambda, None), l);
+        assert_eq!(
+            density_gradient_matrix(&l, lambda, bounds),
+            Matrix::identity()
+        );
+        // Halfway between the bounds: the mean of L and I.
+        let mid = Matrix::new(1.0, 0.0, 0.0, 0.3);
+        let l = renormalisation_matrix(&mid);
+        let blended = density_gradient_matrix(&l, smallest_eigenvalue(&mid), bounds);
+        assert!((blended - (l + Matrix::identity()) * 0.5).norm() < 1e-12);
+        // A flat free surface (λ ≈ 0.5) and the interior keep L exactly.
+        let surface = Matrix::new(1.0, 0.0, 0.0, 0.5);
+        let l = renormalisation_matrix(&surface);
+        assert_eq!(density_gradient_matrix(&l, 0.5, bounds), l);
     }
 }
