@@ -431,7 +431,6 @@ impl Solver {
             schedule,
         };
         s.size_workspace();
-        s.work.renorm.gradient_lambda = s.config.pipeline.density_gradient_lambda;
         let stand_ins = s
             .config
             .pipeline

@@ -209,6 +209,7 @@ impl Solver {
         let t = Instant::now();
         let nf = self.particles.len();
         let Self {
+            config,
             kernel,
             particles: p,
             list,
@@ -229,6 +230,7 @@ impl Solver {
             &work.geometry,
             &mut work.renorm,
             &mut work.support,
+            config.pipeline.density_gradient_lambda,
         );
         stats.charge_rhs(t, |s| &mut s.renormalisation_seconds);
         pairs

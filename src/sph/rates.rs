@@ -648,6 +648,7 @@ mod tests {
             &geometry,
             &mut renorm,
             &mut support,
+            None,
         );
         let motion: Vec<Record> = (0..n)
             .map(|k| [vel[k].x, vel[k].y, pressure[k], 0.0])

@@ -64,9 +64,6 @@ pub struct Renormalisation {
     pub normal: Vec<Vector>,
     /// L_i, kept only when [`Self::resize`] was asked to (free-surface detection needs it).
     pub l: Vec<Matrix>,
-    /// Where the density gradient is renormalised (`numerics.density_gradient_lambda`; `None`:
-    /// everywhere, spec §3).
-    pub gradient_lambda: Option<GradientLambda>,
 }
 
 impl Renormalisation {
@@ -130,6 +127,7 @@ pub fn renormalise<M: Metric>(
         &fields,
         out,
         &mut SupportPairs::default(),
+        None,
     )
 }
 
@@ -210,7 +208,8 @@ fn row_sums<M: Metric>(
 
 /// The `renormalisation` pass for the first `n` particles of `out` (the fluid, when ghosts follow:
 /// their entries are the caller's, and they take part here only as neighbours j), over the
-/// particles' (x, y, V, ρ) records ([`pack_geometry`]). It also records each row's pairs within
+/// particles' (x, y, V, ρ) records ([`pack_geometry`]), the density gradient bounded by
+/// `gradient_lambda` where given ([`density_gradient_matrix`]). It also records each row's pairs within
 /// the support, with −W'/r, in `support` for the main pass ([`SupportPairs`]).
 #[allow(clippy::too_many_arguments)]
 pub fn renormalise_first<M: Metric>(
@@ -221,9 +220,9 @@ pub fn renormalise_first<M: Metric>(
     fields: &[Record],
     out: &mut Renormalisation,
     support: &mut SupportPairs,
+    gradient_lambda: Option<GradientLambda>,
 ) -> u64 {
     support.size_for(n, list.stride());
-    let gradient_lambda = out.gradient_lambda;
     let matrices = if out.l.is_empty() {
         Either::Left((0..n).into_par_iter().map(|_| None))
     } else {
