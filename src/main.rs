@@ -113,7 +113,8 @@ enum Command {
     /// Run a validation case and compare it with its reference.
     Validate {
         /// Case name (`sph-cosim scenes` lists them): taylor_green, elliptical_drop, hydrostatic,
-        /// dam_break, dam_break_cl, cavity, floating_body, cylinder_re100, fish_free, fish_tethered,
+        /// dam_break, dam_break_cl, cavity, floating_body, cylinder_re100, cylinder_re100_unbounded,
+        /// fish_free, fish_tethered,
         /// fish_control, fish_surface, school_pair, vortex_advection. With `--update-baselines` or `--check-baselines`: only that case's entries
         /// (default: all).
         #[arg(required_unless_present_any = ["update_baselines", "check_baselines"])]

@@ -156,3 +156,107 @@ fn a_session_refuses_a_refined_scene() {
         Ok(_) => panic!("a refined scene was accepted"),
     }
 }
+
+/// The refined cylinder (`cylinder_re100_unbounded`, three levels) at 8 per D at the body.
+fn cylinder(end: Real) -> RefinedSolver {
+    Scene::load(
+        "cylinder_re100_unbounded",
+        &["resolution.particles=8".into(), format!("time.end={end}")],
+    )
+    .unwrap()
+    .refined_solver()
+    .unwrap()
+}
+
+fn owner_volume_of(s: &RefinedSolver) -> Real {
+    (0..s.levels().len())
+        .map(|l| {
+            let p = s.levels()[l].particles();
+            let roles = s.roles(l);
+            (0..p.len())
+                .filter(|&i| roles[i] == Role::Owner)
+                .map(|i| p.mass[i] / p.rho[i])
+                .sum::<Real>()
+        })
+        .sum()
+}
+
+/// A solid in a refined scene: every level has it (ghosts at its own spacing), its loads are the
+/// finest level's, the owners of all levels keep the fluid's volume (the scene-wide volume
+/// constraint), and mass is exact through the splits and removals.
+#[test]
+fn a_refined_cylinder_takes_its_loads_from_the_finest_level_and_keeps_the_volume() {
+    let mut s = cylinder(3.0);
+    assert_eq!(s.levels().len(), 3);
+    for l in s.levels() {
+        assert!(l.boundary().is_some_and(|b| b.len() > 0));
+    }
+    let v0 = owner_volume_of(&s);
+    let mass = |s: &RefinedSolver, l: usize| -> Real {
+        let p = s.levels()[l].particles();
+        let roles = s.roles(l);
+        (0..p.len())
+            .filter(|&i| roles[i] == Role::Owner)
+            .map(|i| p.mass[i])
+            .sum()
+    };
+    let m0: Real = (0..3).map(|l| mass(&s, l)).sum();
+    s.advance_to(3.0, |_| {}).unwrap();
+    let st = *s.stats();
+    assert!(st.splits > 0 && st.removals > 0, "{st:?}");
+    let v = owner_volume_of(&s);
+    assert!((v - v0).abs() < 1e-9 * v0, "owner volume {v0} -> {v}");
+    // Owners change level a whole particle at a time: the owner mass moves by whole particles,
+    // within a column of coarse ones (up to 2 × 7 D tall at Δx_2 = 0.5, m = 0.25).
+    let m: Real = (0..3).map(|l| mass(&s, l)).sum();
+    assert!((m - m0).abs() < 14.0 * 0.25 / 0.5, "owner mass {m0} -> {m}");
+    let loads = s.body_loads(0).unwrap();
+    assert_eq!(Some(loads), s.levels()[0].body_loads(0));
+    // The stream has reached U (the ramp ends at t = 2): the drag is on.
+    assert!(loads.force.x > 0.0, "{loads:?}");
+}
+
+/// Save → steps → restore → the same steps, bit for bit, with a solid and three levels; and the
+/// same run on one thread and on two.
+#[test]
+fn a_restored_refined_cylinder_repeats_its_steps_on_any_thread_count() {
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut s = cylinder(0.6);
+            s.advance_to(0.3, |_| {}).unwrap();
+            let saved = s.state();
+            s.advance_to(0.6, |_| {}).unwrap();
+            let first: Vec<_> = s.levels().iter().map(|l| l.state()).collect();
+            s.restore(&saved).unwrap();
+            s.advance_to(0.6, |_| {}).unwrap();
+            let second: Vec<_> = s.levels().iter().map(|l| l.state()).collect();
+            assert_eq!(first, second);
+            first
+        })
+    };
+    assert_eq!(run(1), run(2));
+}
+
+/// A solid's undone step puts its loads back with its state.
+#[test]
+fn an_undone_step_puts_a_solids_loads_back() {
+    let sc = Scene::load(
+        "cylinder_re100",
+        &[
+            "resolution.particles=6".into(),
+            "numerics.reorder_interval=1000000".into(),
+        ],
+    )
+    .unwrap();
+    let mut s = Solver::new(sc.solver_config(), sc.particles()).unwrap();
+    s.step().unwrap();
+    let before = s.state();
+    s.step().unwrap();
+    assert_ne!(s.body_loads(0), before.loads.first().copied());
+    s.undo_step();
+    assert_eq!(s.state(), before);
+}

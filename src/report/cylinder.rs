@@ -2,8 +2,10 @@
 //! from the force history the solver reports (spec §8).
 
 use super::solid_cases::Metrics;
+use crate::body::BodyLoads;
 use crate::math::{Real, Vector};
 use crate::scene::{Scene, ShapeDecl};
+use crate::solver::refined::RefinedSolver;
 use crate::solver::{Solver, StepError};
 
 /// Liu, Zheng & Sung 1998 (J. Comput. Phys. 139:35), unbounded cylinder at Re = 100: mean drag,
@@ -136,6 +138,89 @@ pub fn shedding(samples: &[ForceSample], smoothing: Real, d_over_u: Real) -> She
     }
 }
 
+/// What `cylinder_re100` records: the force coefficients of the scene's (first) circular body at
+/// every step of the run's second half.
+struct ForceRecord {
+    body: usize,
+    q: Real,
+    from: Real,
+    d_over_u: Real,
+    u: Real,
+    d: Real,
+    samples: Vec<ForceSample>,
+}
+
+impl ForceRecord {
+    /// The record of the scene's first circular body, `None` without one; q = ½ρU²D with U the
+    /// stream's speed (the reference velocity without a stream).
+    fn new(scene: &Scene) -> Option<Self> {
+        let (body, radius) = scene
+            .body
+            .iter()
+            .enumerate()
+            .find_map(|(k, b)| match b.shape {
+                ShapeDecl::Circle { radius } => Some((k, radius)),
+                _ => None,
+            })?;
+        let u = scene
+            .stream
+            .as_ref()
+            .map_or(scene.fluid.reference_velocity, |s| {
+                Vector::new(s.velocity[0], s.velocity[1]).norm()
+            });
+        let d = 2.0 * radius;
+        Some(Self {
+            body,
+            q: 0.5 * scene.fluid.density * u * u * d,
+            from: 0.5 * scene.time.end,
+            d_over_u: d / u,
+            u,
+            d,
+            samples: Vec::new(),
+        })
+    }
+
+    /// Records the loads at time t, from the second half of the run on.
+    fn sample(&mut self, t: Real, loads: Option<BodyLoads>) {
+        if let Some(l) = loads.filter(|_| t >= self.from) {
+            let q = self.q;
+            self.samples.push(ForceSample {
+                t,
+                cd: l.force.x / q,
+                cl: l.force.y / q,
+                cd_pressure: l.pressure_force.x / q,
+                cd_viscous: l.viscous_force.x / q,
+            });
+        }
+    }
+
+    /// [`shedding`] of the record, with the relative differences from [`LIU_1998`].
+    fn finish(&self, scene: &Scene, metrics: &mut Metrics) {
+        let r = shedding(&self.samples, 0.25 * self.d_over_u, self.d_over_u);
+        metrics.insert(
+            "reynolds_number".into(),
+            self.u * self.d / scene.fluid.viscosity,
+        );
+        metrics.insert("cd_mean".into(), r.cd_mean);
+        metrics.insert("cl_amplitude".into(), r.cl_amplitude);
+        metrics.insert("strouhal".into(), r.strouhal);
+        metrics.insert("cd_pressure".into(), r.cd_pressure);
+        metrics.insert("cd_viscous".into(), r.cd_viscous);
+        metrics.insert("cl_mean".into(), r.cl_mean);
+        metrics.insert("shedding_periods".into(), r.periods as Real);
+        let rel = |a: Real, b: Real| (a - b).abs() / b;
+        metrics.insert("cd_mean_rel_diff".into(), rel(r.cd_mean, LIU_1998.cd_mean));
+        metrics.insert(
+            "cl_amplitude_rel_diff".into(),
+            rel(r.cl_amplitude, LIU_1998.cl_amplitude),
+        );
+        metrics.insert(
+            "strouhal_rel_diff".into(),
+            rel(r.strouhal, LIU_1998.strouhal),
+        );
+    }
+}
+
 /// `cylinder_re100`: runs to the scene's end, records the force coefficients of the (first)
 /// circular body at every step of the second half, and reports [`shedding`] with the relative
 /// differences from [`LIU_1998`].
@@ -146,63 +231,46 @@ pub fn cylinder(
     metrics: &mut Metrics,
 ) -> Result<(), StepError> {
     let end = scene.time.end;
-    let Some((k_body, radius)) = scene
-        .body
-        .iter()
-        .enumerate()
-        .find_map(|(k, b)| match b.shape {
-            ShapeDecl::Circle { radius } => Some((k, radius)),
-            _ => None,
-        })
-    else {
+    let Some(mut record) = ForceRecord::new(scene) else {
         return Ok(());
     };
-    let u = scene
-        .stream
-        .as_ref()
-        .map_or(scene.fluid.reference_velocity, |s| {
-            Vector::new(s.velocity[0], s.velocity[1]).norm()
-        });
-    let d = 2.0 * radius;
-    let q = 0.5 * scene.fluid.density * u * u * d;
-    let mut record: Vec<ForceSample> = Vec::new();
-    let start = 0.5 * end;
     solver.advance_to(end, |s| {
-        if s.time() >= start {
-            if let Some(l) = s.body_loads(k_body) {
-                record.push(ForceSample {
-                    t: s.time(),
-                    cd: l.force.x / q,
-                    cl: l.force.y / q,
-                    cd_pressure: l.pressure_force.x / q,
-                    cd_viscous: l.viscous_force.x / q,
-                });
-            }
-        }
+        record.sample(s.time(), s.body_loads(record.body));
         progress(s, end)
     })?;
-    let r = shedding(&record, 0.25 * d / u, d / u);
-    metrics.insert("reynolds_number".into(), u * d / scene.fluid.viscosity);
-    metrics.insert("cd_mean".into(), r.cd_mean);
-    metrics.insert("cl_amplitude".into(), r.cl_amplitude);
-    metrics.insert("strouhal".into(), r.strouhal);
-    metrics.insert("cd_pressure".into(), r.cd_pressure);
-    metrics.insert("cd_viscous".into(), r.cd_viscous);
-    metrics.insert("cl_mean".into(), r.cl_mean);
-    metrics.insert("shedding_periods".into(), r.periods as Real);
-    let rel = |a: Real, b: Real| (a - b).abs() / b;
-    metrics.insert("cd_mean_rel_diff".into(), rel(r.cd_mean, LIU_1998.cd_mean));
-    metrics.insert(
-        "cl_amplitude_rel_diff".into(),
-        rel(r.cl_amplitude, LIU_1998.cl_amplitude),
-    );
-    metrics.insert(
-        "strouhal_rel_diff".into(),
-        rel(r.strouhal, LIU_1998.strouhal),
-    );
+    record.finish(scene, metrics);
     metrics.insert(
         "max_density_deviation".into(),
         solver.diagnostics().max_density_deviation,
+    );
+    Ok(())
+}
+
+/// `cylinder_re100` on a refined scene: as [`cylinder`], the loads the finest level's (the
+/// cylinder sits in it) and the largest density deviation over all levels' owners and
+/// companions.
+pub fn cylinder_refined(
+    scene: &Scene,
+    refined: &mut RefinedSolver,
+    progress: &mut (impl FnMut(&Solver, Real) + Send),
+    metrics: &mut Metrics,
+) -> Result<(), StepError> {
+    let end = scene.time.end;
+    let Some(mut record) = ForceRecord::new(scene) else {
+        return Ok(());
+    };
+    refined.advance_to(end, |r| {
+        record.sample(r.time(), r.body_loads(record.body));
+        progress(&r.levels()[0], end)
+    })?;
+    record.finish(scene, metrics);
+    metrics.insert(
+        "max_density_deviation".into(),
+        refined
+            .levels()
+            .iter()
+            .map(|s| s.diagnostics().max_density_deviation)
+            .fold(0.0, Real::max),
     );
     Ok(())
 }

@@ -119,6 +119,13 @@ pub fn plan(quick: bool) -> (Vec<CasePlan>, Vec<Mode>) {
             c("floating_body", &[6, 8, 12], Some("0.2"), FLOAT, NONE),
             c("cylinder_re100", &[4, 6, 8], Some("1.0"), CYL, &["cd_mean"]),
             c(
+                "cylinder_re100_unbounded",
+                &[8, 10, 12],
+                Some("1.0"),
+                CYL,
+                &["cd_mean"],
+            ),
+            c(
                 "fish_free",
                 &[6, 8, 10],
                 Some("0.6"),
@@ -179,6 +186,13 @@ pub fn plan(quick: bool) -> (Vec<CasePlan>, Vec<Mode>) {
                 "cylinder_re100",
                 &[6, 8, 10],
                 Some("40.0"),
+                CYL,
+                &["cd_mean"],
+            ),
+            c(
+                "cylinder_re100_unbounded",
+                &[10, 14, 20],
+                None,
                 CYL,
                 &["cd_mean"],
             ),

@@ -51,6 +51,10 @@ pub const CASES: &[(&str, &str)] = &[
         "cylinder at Re 100: Cd 1.350, Cl amplitude 0.339, St 0.164 (Liu, Zheng & Sung 1998, J. Comput. Phys. 139:35)",
     ),
     (
+        "cylinder_re100_unbounded",
+        "cylinder at Re 100 with refinement, blockage D/20: Cd 1.350, Cl amplitude 0.339, St 0.164 (Liu, Zheng & Sung 1998, J. Comput. Phys. 139:35, unbounded)",
+    ),
+    (
         "fish_free",
         "self-propelled undulating NACA0012 (spec 10, saithe kinematics): periodic cruise, slip ratio and Strouhal number against the published range (docs/swimming.md)",
     ),
@@ -224,7 +228,9 @@ pub fn run_case(
         "floating_body" => {
             solid_cases::floating_body(&scene, &mut solver, &mut progress, &mut metrics)?
         }
-        "cylinder_re100" => cylinder::cylinder(&scene, &mut solver, &mut progress, &mut metrics)?,
+        "cylinder_re100" | "cylinder_re100_unbounded" => {
+            cylinder::cylinder(&scene, &mut solver, &mut progress, &mut metrics)?
+        }
         "fish_tethered" => fish::fish_tethered(&scene, &mut solver, &mut progress, &mut metrics)?,
         "fish_control" => fish::fish_control(&scene, &mut solver, &mut progress, &mut metrics)?,
         "fish_surface" => {
@@ -291,7 +297,8 @@ pub fn run_case(
 
 /// A case on a refined scene (`[[refinement]]`): so far `vortex_advection`, its figures read on
 /// the level wanted at the vortex's exact centre at the end (that level's particles, buffer and
-/// overlapped ones included), with the refinement's counts beside them
+/// overlapped ones included), and `cylinder_re100`, its loads the finest level's (where the
+/// cylinder sits); with the refinement's counts beside them
 /// (`refinement_levels`, `refinement_splits`, `refinement_removals`, `refinement_shepard_fills`,
 /// `particles_all_levels`).
 fn refined_case(
@@ -301,20 +308,32 @@ fn refined_case(
     start: Instant,
     mut progress: impl FnMut(&Solver, Real) + Send,
 ) -> Result<ValidationReport, ValidationError> {
-    let Some(vortex) = scene.taylor_vortex().filter(|_| name == "vortex_advection") else {
-        return Err(ValidationError::Case(format!(
-            "{name}: [[refinement]] is measured by vortex_advection only so far (the refined solver \
-             has no solids yet)"
-        )));
-    };
     let mut refined = scene.refined_solver()?;
-    let end = scene.time.end;
-    refined.advance_to(end, |r| progress(&r.levels()[0], end))?;
-    let level = refined.map().wanted_level(vortex.center_at(refined.time()));
-    let solver = refined.levels()[level].clone();
     let mut metrics = BTreeMap::new();
-    vortex::metrics(&scene.at_level(level), &vortex, &solver, &mut metrics)
-        .map_err(ValidationError::Case)?;
+    let level = match (name, scene.taylor_vortex()) {
+        ("vortex_advection", Some(vortex)) => {
+            let end = scene.time.end;
+            refined.advance_to(end, |r| progress(&r.levels()[0], end))?;
+            let level = refined.map().wanted_level(vortex.center_at(refined.time()));
+            vortex::metrics(
+                &scene.at_level(level),
+                &vortex,
+                &refined.levels()[level],
+                &mut metrics,
+            )
+            .map_err(ValidationError::Case)?;
+            level
+        }
+        ("cylinder_re100" | "cylinder_re100_unbounded", _) => {
+            cylinder::cylinder_refined(scene, &mut refined, &mut progress, &mut metrics)?;
+            0
+        }
+        _ => return Err(ValidationError::Case(format!(
+            "{name}: [[refinement]] is measured by vortex_advection and the cylinder cases only \
+                 so far (the refined solver has no moving solids yet)"
+        ))),
+    };
+    let solver = refined.levels()[level].clone();
     let r = refined.stats();
     metrics.insert("refinement_levels".into(), refined.levels().len() as Real);
     metrics.insert("measured_level".into(), level as Real);

@@ -569,6 +569,10 @@ pub const BUILTIN_SCENES: &[BuiltinScene] = &[
         source: include_str!("../../cases/cylinder_re100.toml"),
     },
     BuiltinScene {
+        name: "cylinder_re100_unbounded",
+        source: include_str!("../../cases/cylinder_re100_unbounded.toml"),
+    },
+    BuiltinScene {
         name: "fish_control",
         source: include_str!("../../cases/fish_control.toml"),
     },

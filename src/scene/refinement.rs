@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use super::validate::invalid;
 use super::{Scene, SceneError};
 use crate::math::{Real, Vector};
-use crate::solver::refined::RefinedSolver;
+use crate::solver::refined::{check_solids_inside, RefinedSolver};
 use crate::sph::refinement::levels::MAX_LEVELS;
 use crate::sph::refinement::{LevelMap, Levels, OrientedBox};
 
@@ -149,10 +149,10 @@ impl Scene {
                 ));
             }
         }
-        if !self.body.is_empty() {
+        if !self.body.is_empty() && self.solids().iter().any(|s| s.moves()) {
             return Err(invalid(
                 "refinement",
-                "refinement does not support solids (`[[body]]`) yet",
+                "refinement does not support solids (`[[body]]`) that move yet",
             ));
         }
         if self.pipeline().crowding_time_step {
@@ -162,6 +162,12 @@ impl Scene {
             ));
         }
         let map = self.build_level_map()?;
+        if !self.body.is_empty() {
+            for l in 0..map.levels().count() {
+                check_solids_inside(&map, l, &self.at_level(l).solids())
+                    .map_err(|e| invalid("refinement", e.to_string()))?;
+            }
+        }
         let coarsest = self.at_level(map.levels().coarsest()).dx();
         let d = &self.domain;
         for a in 0..2 {
@@ -294,12 +300,21 @@ mod tests {
         )
         .unwrap_err();
         assert!(reason(e).1.contains("whole number"));
-        // Solids are not supported yet.
+        // A solid must sit deep in the finest level: a tank's walls cannot.
         let e = Scene::load(
-            "dam_break",
-            &["refinement=[{ min = [0.2, 0.2], max = [1.0, 0.8] }]".into()],
+            "cavity",
+            &["refinement=[{ min = [0.2, 0.2], max = [0.8, 0.8] }]".into()],
         )
         .unwrap_err();
-        assert!(reason(e).1.contains("solids"));
+        let (f, why) = reason(e);
+        assert_eq!(f, "refinement");
+        assert!(why.contains("kernel support"), "{why}");
+        // Solids that move are not supported yet.
+        let e = Scene::load(
+            "fish_free",
+            &["refinement=[{ min = [0.5, -0.5], max = [2.0, 0.5] }]".into()],
+        )
+        .unwrap_err();
+        assert!(reason(e).1.contains("that move"));
     }
 }

@@ -34,6 +34,8 @@ pub struct SolidState {
     /// Rates of the input DOFs (x, y, θ), set by the co-simulation master.
     pub input_rate: [Real; 3],
     start: BodyState,
+    /// The loads at the start of the step, put back with the state when a step is undone.
+    loads_start: BodyLoads,
     sum: BodyState,
     watch: [(Real, u32); 3],
 }
@@ -164,6 +166,7 @@ impl Boundary {
                 start: body.initial,
                 body,
                 loads: BodyLoads::default(),
+                loads_start: BodyLoads::default(),
                 input_rate: [0.0; 3],
                 sum: BodyState::default(),
                 watch: [(0.0, 0); 3],
@@ -391,6 +394,7 @@ impl Boundary {
     pub fn save_start(&mut self) {
         for s in &mut self.solids {
             s.start = s.state;
+            s.loads_start = s.loads;
         }
         for d in self.deform.iter_mut().flatten() {
             d.save_start();
@@ -401,6 +405,7 @@ impl Boundary {
     pub fn restore_start(&mut self, t: Real) {
         for s in &mut self.solids {
             s.state = s.start;
+            s.loads = s.loads_start;
         }
         for d in self.deform.iter_mut().flatten() {
             d.restore_start();

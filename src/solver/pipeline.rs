@@ -439,7 +439,7 @@ impl Pipeline {
                 ),
             );
         }
-        if self.volume_constraint {
+        if self.volume_constraint && self.refinement.is_none() {
             add(
                 "volume_constraint",
                 EndOfStep,
@@ -488,6 +488,14 @@ impl Pipeline {
                 Executor::Refinement,
                 "buffer particles from the coarser level's owners, overlapped ones from the finer level's, by the linear MLS fit (u, rho and the rates, held through the next step); owners integrated, owners and overlapped shifted".into(),
             );
+            if self.volume_constraint {
+                add(
+                    "volume_constraint",
+                    EndOfStep,
+                    Executor::Refinement,
+                    "rho_i *= sum(m/rho) / A0 on every level, the sum over the owners of all levels: the confined fluid keeps its initial volume A0 (a choice; a level's own volume changes as particles split and change roles)".into(),
+                );
+            }
         }
         v
     }

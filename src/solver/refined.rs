@@ -15,6 +15,7 @@
 //! Everything in 3–5 is sequential or a gather, so the result does not depend on the thread count.
 
 use super::{MetricKind, Solver, SolverConfig, SolverError, StepError};
+use crate::body::SolidSetup;
 use crate::math::{Real, Vector};
 use crate::sph::kernel::WendlandC2;
 use crate::sph::neighbors::{Metric, NeighbourError};
@@ -55,6 +56,57 @@ pub enum RefinedError {
     /// A companion with no owner of the other level within reach at the start.
     #[error("refinement at the start: {0}")]
     Fill(MlsError),
+    /// A solid's ghost too near the edge of the finest levels: the level's owners would meet it.
+    #[error(
+        "solid `{body}`: its level-{level} ghost at ({x:.6e}, {y:.6e}) lies {depth:.6e} inside the \
+         finer levels' boxes, and must lie at least the level's kernel support {support:.6e} inside \
+         (a solid sits in the finest level; its ghosts at coarser levels serve only the companions there)"
+    )]
+    SolidOutsideFinest {
+        /// The body's name.
+        body: String,
+        /// The level whose ghost it is.
+        level: usize,
+        /// The ghost's position.
+        x: Real,
+        /// The ghost's position.
+        y: Real,
+        /// How deep inside the ghost lies (negative: outside).
+        depth: Real,
+        /// The depth needed.
+        support: Real,
+    },
+}
+
+/// Each solid of a level lies deep enough in the finest boxes that no owner of the level meets
+/// its ghosts: at level 0, every ghost at least the kernel support 2h_0 inside R_0; at level
+/// l ≥ 1, at least 2h_l inside R_(l−1) (the union of the boxes of the finer levels). The solid's
+/// loads are then the finest level's alone, and each coarser level's ghosts act only on its
+/// overlapped companions (whose rates are filled, not computed), keeping their shifting off the
+/// wall.
+pub fn check_solids_inside(
+    map: &LevelMap,
+    level: usize,
+    solids: &[SolidSetup],
+) -> Result<(), RefinedError> {
+    let support = map.levels().support(level);
+    let inside = level.saturating_sub(1);
+    for solid in solids {
+        for &g in &solid.ghosts {
+            let depth = -map.distance_to_level(g, inside);
+            if depth < support {
+                return Err(RefinedError::SolidOutsideFinest {
+                    body: solid.body.name.clone(),
+                    level,
+                    x: g.x,
+                    y: g.y,
+                    depth,
+                    support,
+                });
+            }
+        }
+    }
+    Ok(())
 }
 
 /// What the refinement did since the solver was built.
@@ -96,13 +148,19 @@ pub struct RefinedSolver {
     stats: RefinementStats,
     /// Each level's roles, marks and next id before the refinement step, put back if it fails.
     backup: Vec<(Vec<Role>, Vec<bool>, u32)>,
+    /// The volume constraint over the whole scene: the owners' initial volume A0 of all levels
+    /// (`None`: the scene has none). Each level's own constraint is off: a level's volume changes
+    /// as particles split, leave and change roles.
+    volume: Option<Real>,
 }
 
 impl RefinedSolver {
     /// The refined scene of `levels` (each level's configuration, at its own spacing, and its
     /// lattice particles over the whole fluid; only those the level keeps at the start are used)
     /// over `map`; the levels' lattices start at `origin` (points at origin + (k + ½)Δx_l). Every
-    /// level must share the domain; solids and the crowded time step are not supported yet.
+    /// level must share the domain; solids must not move (each level has them, with ghosts at its
+    /// own spacing, and they must sit in the finest level: [`check_solids_inside`]); the crowded
+    /// time step is not supported yet.
     pub fn new(
         levels: Vec<(SolverConfig, ParticleSet)>,
         map: LevelMap,
@@ -115,12 +173,16 @@ impl RefinedSolver {
             });
         }
         let domain = levels[0].0.domain;
+        let mut constrain = false;
         let mut solvers = Vec::with_capacity(levels.len());
         let mut parts = Vec::with_capacity(levels.len());
         for (level, (mut config, particles)) in levels.into_iter().enumerate() {
-            if !config.solids.is_empty() {
-                return Err(RefinedError::Unsupported { what: "solids" });
+            if config.solids.iter().any(|s| s.moves()) {
+                return Err(RefinedError::Unsupported {
+                    what: "solids that move",
+                });
             }
+            check_solids_inside(&map, level, &config.solids)?;
             if config.pipeline.crowding_time_step {
                 return Err(RefinedError::Unsupported {
                     what: "the crowded time step",
@@ -134,6 +196,8 @@ impl RefinedSolver {
             // The refinement step reorders each level; the solver's own reordering would mix
             // owners and companions.
             config.reorder_interval = u64::MAX;
+            constrain |= config.pipeline.volume_constraint;
+            config.pipeline.volume_constraint = false;
             let mut kept = ParticleSet::with_capacity(particles.len());
             for k in 0..particles.len() {
                 let x = particles.pos[k];
@@ -171,6 +235,7 @@ impl RefinedSolver {
             permute: PermuteScratch::default(),
             stats: RefinementStats::default(),
             backup: Vec::new(),
+            volume: None,
         };
         // Owners first, their rates evaluated, then the companions filled from them.
         for l in 0..s.levels.len() {
@@ -187,7 +252,36 @@ impl RefinedSolver {
             MetricKind::Periodic(m) => s.fill_and_hand_back(&m),
         }
         .map_err(RefinedError::Fill)?;
+        if constrain {
+            s.volume = Some(s.owner_volume());
+        }
         Ok(s)
+    }
+
+    /// Σ m_i/ρ_i over the owners of every level (the fluid's volume; summed in order, so the
+    /// same for any thread count).
+    fn owner_volume(&self) -> Real {
+        self.levels
+            .iter()
+            .map(|s| {
+                let p = &s.particles;
+                (0..s.owners).map(|i| p.mass[i] / p.rho[i]).sum::<Real>()
+            })
+            .sum()
+    }
+
+    /// The `volume_constraint` pass over the whole scene (`solver::passes::volume_constraint`'s
+    /// ρ_i ← ρ_i (Σ m_j/ρ_j)/A0, the sum over every level's owners, the factor applied to every
+    /// particle of every level); a uniform factor, so no pressure gradient changes.
+    fn constrain_volume(&mut self) {
+        if let Some(a0) = self.volume {
+            let factor = self.owner_volume() / a0;
+            for s in &mut self.levels {
+                for r in &mut s.particles.rho {
+                    *r *= factor;
+                }
+            }
+        }
     }
 
     /// The levels' solvers, level 0 the finest.
@@ -203,6 +297,11 @@ impl RefinedSolver {
     /// The refinement map.
     pub fn map(&self) -> &LevelMap {
         &self.map
+    }
+
+    /// The loads on solid `k`: the finest level's (the solids sit in it).
+    pub fn body_loads(&self, k: usize) -> Option<crate::body::BodyLoads> {
+        self.levels[0].body_loads(k)
     }
 
     /// What the refinement did so far.
@@ -323,6 +422,7 @@ impl RefinedSolver {
                 y,
             });
         }
+        self.constrain_volume();
         Ok(dt)
     }
 

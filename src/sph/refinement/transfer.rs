@@ -62,7 +62,11 @@ pub struct FillCount {
     pub shepard: usize,
 }
 
-/// Fills every particle of `targets` whose role is `which` from the owners of `source`.
+/// Fills every particle of `targets` whose role is `which` from the owners of `source`; an
+/// overlapped companion (`which` = [`Role::Overlapped`], `source` the next finer level) also from
+/// the source's overlapped particles, which carry the flow of still finer levels where `source`
+/// has no owners (a level-2 particle inside the level-0 box, with three levels or more). Those
+/// must be filled first: the levels are filled from the finest up.
 ///
 /// A companion with no owner within the source kernel's support is an error naming the first such
 /// companion (by index); the companions are then partly filled, so the caller undoes the step.
@@ -76,7 +80,10 @@ pub fn fill_companions<M: Metric>(
     debug_assert!(source.index.radius() >= source.kernel.support());
     let src = source.particles;
     let volume = |j: usize| src.mass[j] / src.rho[j];
-    let owner = |j: usize| source.roles[j] == Role::Owner;
+    let owner = |j: usize| {
+        let r = source.roles[j];
+        r == Role::Owner || (which == Role::Overlapped && r == Role::Overlapped)
+    };
     let ParticleSet {
         pos,
         vel,
@@ -258,5 +265,70 @@ mod tests {
             &OpenMetric,
         );
         assert_eq!(err, Err(MlsError::NoSources { x: 5.0, y: 5.0 }));
+    }
+
+    #[test]
+    fn a_coarsest_particle_inside_the_finest_box_is_filled_through_the_middle_level() {
+        // Three levels: the level-2 particles inside the level-0 box have no level-1 owner near
+        // them; they are filled from the level-1 overlapped particles, filled before from level 0.
+        let levels = Levels::new(0.05, 3).unwrap();
+        let (min, max) = (Vector::new(0.0, 0.0), Vector::new(4.0, 3.0));
+        let b0 = OrientedBox::axis_aligned(Vector::new(1.6, 1.2), Vector::new(2.4, 1.8)).unwrap();
+        let b1 = OrientedBox::axis_aligned(Vector::new(0.8, 0.4), Vector::new(3.2, 2.6)).unwrap();
+        let map = LevelMap::new(levels, vec![(b0, 0), (b1, 1)]).unwrap();
+        let g = Matrix::new(0.4, -1.3, 0.9, -0.4);
+        let exact = |x: Vector| {
+            (
+                Vector::new(0.2, -0.1) + g * x,
+                1000.0 + 3.0 * x.x - 2.0 * x.y,
+            )
+        };
+        let search = SearchBox {
+            min,
+            max,
+            periodic: [false, false],
+        };
+        let mut sets = Vec::new();
+        for l in 0..3 {
+            let sites = level_sites(&map, l, min, max, |_| true);
+            let dx = levels.dx(l);
+            let mut p = set_of(&sites, dx, exact);
+            for (k, st) in sites.iter().enumerate() {
+                if st.role == Role::Overlapped {
+                    p.vel[k] = Vector::new(9.0, 9.0);
+                    p.rho[k] = 1.0;
+                }
+            }
+            let roles: Vec<Role> = sites.iter().map(|s| s.role).collect();
+            let kernel = WendlandC2::new(levels.h(l));
+            let mut index = CellIndex::new(kernel.support(), &search).unwrap();
+            index.build(&p.pos);
+            sets.push((p, roles, kernel, index));
+        }
+        let deep = sets[2]
+            .0
+            .pos
+            .iter()
+            .zip(&sets[2].1)
+            .filter(|&(&x, &r)| r == Role::Overlapped && b0.signed_distance(x) < -0.3)
+            .count();
+        assert!(deep > 0);
+        for l in 1..3 {
+            let (fine, rest) = sets.split_at_mut(l);
+            let (f, fr, fk, fi) = &fine[l - 1];
+            let (c, cr, _, _) = &mut rest[0];
+            fill_companions(c, cr, Role::Overlapped, source(f, fr, fk, fi), &OpenMetric).unwrap();
+        }
+        let (c, roles, _, _) = &sets[2];
+        for k in 0..c.len() {
+            let (u, rho) = exact(c.pos[k]);
+            assert!(
+                (c.vel[k] - u).norm() < 1e-9,
+                "{:?} at {}",
+                roles[k],
+                c.pos[k]
+            );
+            assert!((c.rho[k] - rho).abs() < 1e-8);
+        }
     }
 }
