@@ -189,7 +189,7 @@ fn a_refined_cylinder_takes_its_loads_from_the_finest_level_and_keeps_the_volume
     let mut s = cylinder(3.0);
     assert_eq!(s.levels().len(), 3);
     for l in s.levels() {
-        assert!(l.boundary().is_some_and(|b| b.len() > 0));
+        assert!(l.boundary().is_some_and(|b| !b.is_empty()));
     }
     let v0 = owner_volume_of(&s);
     let mass = |s: &RefinedSolver, l: usize| -> Real {
@@ -259,4 +259,43 @@ fn an_undone_step_puts_a_solids_loads_back() {
     assert_ne!(s.body_loads(0), before.loads.first().copied());
     s.undo_step();
     assert_eq!(s.state(), before);
+}
+
+/// A box that follows a moving body: the fish of `fish_free` swimming from rest at 14 per L, its
+/// box around it. After each step the coarser level's solid has the finest level's state, and the
+/// box sits where the fish is; a restore repeats the steps bit for bit.
+#[test]
+fn a_box_follows_a_swimming_fish_and_the_coarse_level_follows_the_finest() {
+    let scene = Scene::load(
+        "fish_free",
+        &[
+            "resolution.particles=14".into(),
+            "refinement=[{ body = \"fish\", ahead = 0.2, sides = 0.2, wake = 0.4 }]".into(),
+        ],
+    )
+    .unwrap();
+    let mut s = scene.refined_solver().unwrap();
+    let pose =
+        |s: &RefinedSolver, l: usize| s.levels()[l].boundary().unwrap().states().next().unwrap();
+    let box_at_start = s.map().regions()[0].0;
+    let offset = box_at_start.center() - pose(&s, 0).pos;
+    s.advance_to(0.1, |_| {}).unwrap();
+    let saved = s.state();
+    s.advance_to(0.2, |_| {}).unwrap();
+    let (fine, coarse) = (pose(&s, 0), pose(&s, 1));
+    assert_eq!(fine, coarse);
+    assert!(fine.vel.x > 0.0, "the fish swims: {fine:?}");
+    let moved = s.map().regions()[0].0;
+    // The box is carried rigidly with the fish's centre (and turned by its recoil angle).
+    assert!(
+        ((moved.center() - fine.pos).norm() - offset.norm()).abs() < 1e-12,
+        "{moved:?} {box_at_start:?} {fine:?} {offset}"
+    );
+    assert_eq!(moved.half(), box_at_start.half());
+    assert!(moved.center().x > box_at_start.center().x);
+    let first: Vec<_> = s.levels().iter().map(|l| l.state()).collect();
+    s.restore(&saved).unwrap();
+    s.advance_to(0.2, |_| {}).unwrap();
+    let second: Vec<_> = s.levels().iter().map(|l| l.state()).collect();
+    assert_eq!(first, second);
 }

@@ -35,6 +35,23 @@ pub struct SolidSetup {
 }
 
 impl SolidSetup {
+    /// The centre the solver carries the solid by (r_c of its state at t = 0): the ghosts'
+    /// centroid, weighted by their volumes, for a deforming solid (its centre of mass); the
+    /// declared position otherwise.
+    pub fn centre(&self) -> Vector {
+        if self.body.undulation.is_none() {
+            return self.body.initial.pos;
+        }
+        let total: Real = self.ghost_volumes.iter().sum();
+        let moment: Vector = self
+            .ghosts
+            .iter()
+            .zip(&self.ghost_volumes)
+            .map(|(g, v)| g * *v)
+            .sum();
+        moment / total.max(Real::MIN_POSITIVE)
+    }
+
     /// Whether the solid moves: a DOF that is not fixed, or an undulation.
     pub fn moves(&self) -> bool {
         !self.body.is_static() || self.body.undulation.is_some()

@@ -6,6 +6,7 @@
 
 use crate::math::Real;
 use crate::scene::Scene;
+use crate::solver::refined::RefinedSolver;
 use crate::solver::{Solver, StepError};
 
 use super::solid_cases::Metrics;
@@ -25,6 +26,65 @@ pub struct PeriodMean {
     pub power: Real,
 }
 
+/// The sums of the period being sampled, closed into a [`PeriodMean`] when the phase passes 2π k.
+#[derive(Debug, Default)]
+struct PeriodSums {
+    out: Vec<PeriodMean>,
+    cycle: Option<Real>,
+    sum: PeriodMean,
+    n: usize,
+}
+
+impl PeriodSums {
+    /// Samples solid 0 of `s` (which must undulate).
+    fn sample(&mut self, s: &Solver) {
+        let (Some(w), Some(b)) = (s.swimming(0), s.boundary()) else {
+            return;
+        };
+        let st = &b.solids[0];
+        let k = (w.phase_total / (2.0 * crate::math::PI)).floor();
+        match self.cycle {
+            Some(c) if k > c => {
+                if self.n > 0 {
+                    let m = self.n as Real;
+                    self.out.push(PeriodMean {
+                        speed: self.sum.speed / m,
+                        thrust: self.sum.thrust / m,
+                        power: self.sum.power / m,
+                    });
+                }
+                self.sum = PeriodMean::default();
+                self.n = 0;
+                self.cycle = Some(k);
+            }
+            None => self.cycle = Some(k),
+            _ => {}
+        }
+        self.sum.speed += st.state.vel.dot(&w.heading);
+        self.sum.thrust += w.thrust;
+        self.sum.power += st.loads.power;
+        self.n += 1;
+    }
+
+    /// The complete periods; the first began before the first sample, so it is dropped.
+    fn finish(mut self) -> Vec<PeriodMean> {
+        if !self.out.is_empty() {
+            self.out.remove(0);
+        }
+        self.out
+    }
+}
+
+/// Samples over the run: [`SAMPLES_PER_PERIOD`] per undulation period of solid 0.
+fn sample_count(scene: &Scene) -> usize {
+    let frequency = scene
+        .body
+        .first()
+        .and_then(|b| b.undulation.as_ref())
+        .map_or(1.0, |u| u.frequency);
+    ((scene.time.end * frequency).ceil() as usize).max(1) * SAMPLES_PER_PERIOD
+}
+
 /// Runs `solver` to the scene's end and returns the means over each complete period of solid 0
 /// (which must undulate).
 pub fn period_means(
@@ -32,48 +92,28 @@ pub fn period_means(
     solver: &mut Solver,
     progress: &mut (impl FnMut(&Solver, Real) + Send),
 ) -> Result<Vec<PeriodMean>, StepError> {
-    let end = scene.time.end;
-    let frequency = scene
-        .body
-        .first()
-        .and_then(|b| b.undulation.as_ref())
-        .map_or(1.0, |u| u.frequency);
-    let samples = ((end * frequency).ceil() as usize).max(1) * SAMPLES_PER_PERIOD;
-    let mut out = Vec::new();
-    let (mut cycle, mut sum, mut n) = (None::<Real>, PeriodMean::default(), 0usize);
-    super::solid_cases::run_sampled(solver, end, samples, progress, |s| {
-        let (Some(w), Some(b)) = (s.swimming(0), s.boundary()) else {
-            return;
-        };
-        let st = &b.solids[0];
-        let k = (w.phase_total / (2.0 * crate::math::PI)).floor();
-        match cycle {
-            Some(c) if k > c => {
-                if n > 0 {
-                    let m = n as Real;
-                    out.push(PeriodMean {
-                        speed: sum.speed / m,
-                        thrust: sum.thrust / m,
-                        power: sum.power / m,
-                    });
-                }
-                sum = PeriodMean::default();
-                n = 0;
-                cycle = Some(k);
-            }
-            None => cycle = Some(k),
-            _ => {}
-        }
-        sum.speed += st.state.vel.dot(&w.heading);
-        sum.thrust += w.thrust;
-        sum.power += st.loads.power;
-        n += 1;
+    let mut sums = PeriodSums::default();
+    super::solid_cases::run_sampled(solver, scene.time.end, sample_count(scene), progress, |s| {
+        sums.sample(s)
     })?;
-    // The first period began before the first sample: drop it.
-    if !out.is_empty() {
-        out.remove(0);
+    Ok(sums.finish())
+}
+
+/// [`period_means`] of a refined scene: the fish sits in the finest level, so its state and loads
+/// are that level's.
+pub fn period_means_refined(
+    scene: &Scene,
+    refined: &mut RefinedSolver,
+    progress: &mut (impl FnMut(&Solver, Real) + Send),
+) -> Result<Vec<PeriodMean>, StepError> {
+    let (end, n) = (scene.time.end, sample_count(scene));
+    let mut sums = PeriodSums::default();
+    for k in 1..=n {
+        let t = end * k as Real / n as Real;
+        refined.advance_to(t, |r| progress(&r.levels()[0], end))?;
+        sums.sample(&refined.levels()[0]);
     }
-    Ok(out)
+    Ok(sums.finish())
 }
 
 /// A swimming body's length L: a `naca` body's chord (1 for other shapes).
@@ -107,6 +147,35 @@ pub fn fish_free(
     metrics: &mut Metrics,
 ) -> Result<Real, StepError> {
     let periods = period_means(scene, solver, progress)?;
+    metrics.insert(
+        "max_density_deviation".into(),
+        solver.diagnostics().max_density_deviation,
+    );
+    Ok(cruise_metrics(scene, &periods, metrics))
+}
+
+/// [`fish_free`] on a refined scene (the fish's state and loads the finest level's), the density
+/// deviation the largest over all levels.
+pub fn fish_free_refined(
+    scene: &Scene,
+    refined: &mut RefinedSolver,
+    progress: &mut (impl FnMut(&Solver, Real) + Send),
+    metrics: &mut Metrics,
+) -> Result<Real, StepError> {
+    let periods = period_means_refined(scene, refined, progress)?;
+    metrics.insert(
+        "max_density_deviation".into(),
+        refined
+            .levels()
+            .iter()
+            .map(|s| s.diagnostics().max_density_deviation)
+            .fold(0.0, Real::max),
+    );
+    Ok(cruise_metrics(scene, &periods, metrics))
+}
+
+/// The cruise figures of [`fish_free`] from the period means; returns the cruise speed.
+fn cruise_metrics(scene: &Scene, periods: &[PeriodMean], metrics: &mut Metrics) -> Real {
     let (length, f, lam, amp) = kinematics(scene);
     let last = periods.last().copied().unwrap_or_default();
     let prev = periods
@@ -143,11 +212,7 @@ pub fn fish_free(
     for (k, p) in periods.iter().enumerate() {
         metrics.insert(format!("period_{k:02}_speed"), p.speed);
     }
-    metrics.insert(
-        "max_density_deviation".into(),
-        solver.diagnostics().max_density_deviation,
-    );
-    Ok(u)
+    u
 }
 
 /// The slip ratio U/(λ f) that `fish_free` converges to at Re_w = λ f L/ν = 500 (0.168 at 40 and
@@ -164,12 +229,17 @@ pub fn fish_control(
     metrics: &mut Metrics,
 ) -> Result<(), StepError> {
     fish_free(scene, solver, progress, metrics)?;
+    slip_against_converged(metrics);
+    Ok(())
+}
+
+/// `slip_ratio_rel_diff` of `fish_control`: |U/(λ f) − s|/s, s = [`CONVERGED_SLIP_RATIO`].
+pub fn slip_against_converged(metrics: &mut Metrics) {
     let slip = metrics.get("slip_ratio").copied().unwrap_or(Real::NAN);
     metrics.insert(
         "slip_ratio_rel_diff".into(),
         ((slip - CONVERGED_SLIP_RATIO) / CONVERGED_SLIP_RATIO).abs(),
     );
-    Ok(())
 }
 
 /// `fish_tethered`: the foil held in the stream U∞ of the scene's `[stream]`; over the last

@@ -297,8 +297,9 @@ pub fn run_case(
 
 /// A case on a refined scene (`[[refinement]]`): so far `vortex_advection`, its figures read on
 /// the level wanted at the vortex's exact centre at the end (that level's particles, buffer and
-/// overlapped ones included), and `cylinder_re100`, its loads the finest level's (where the
-/// cylinder sits); with the refinement's counts beside them
+/// overlapped ones included); the cylinder cases and `fish_free` / `fish_control`, their bodies'
+/// loads and states the finest level's (where the body sits; `fish_free` without its second run
+/// at 2/3 of the resolution); with the refinement's counts beside them
 /// (`refinement_levels`, `refinement_splits`, `refinement_removals`, `refinement_shepard_fills`,
 /// `particles_all_levels`).
 fn refined_case(
@@ -328,10 +329,19 @@ fn refined_case(
             cylinder::cylinder_refined(scene, &mut refined, &mut progress, &mut metrics)?;
             0
         }
-        _ => return Err(ValidationError::Case(format!(
-            "{name}: [[refinement]] is measured by vortex_advection and the cylinder cases only \
-                 so far (the refined solver has no moving solids yet)"
-        ))),
+        ("fish_free" | "fish_control", _) => {
+            fish::fish_free_refined(scene, &mut refined, &mut progress, &mut metrics)?;
+            if name == "fish_control" {
+                fish::slip_against_converged(&mut metrics);
+            }
+            0
+        }
+        _ => {
+            return Err(ValidationError::Case(format!(
+                "{name}: [[refinement]] is measured by vortex_advection, the cylinder cases, \
+                 fish_free and fish_control only so far"
+            )))
+        }
     };
     let solver = refined.levels()[level].clone();
     let r = refined.stats();

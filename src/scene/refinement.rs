@@ -12,24 +12,40 @@ use serde::{Deserialize, Serialize};
 use super::validate::invalid;
 use super::{Scene, SceneError};
 use crate::math::{Real, Vector};
-use crate::solver::refined::{check_solids_inside, RefinedSolver};
+use crate::solver::refined::{check_solids_inside, Follower, RefinedSolver};
 use crate::sph::refinement::levels::MAX_LEVELS;
-use crate::sph::refinement::{LevelMap, Levels, OrientedBox};
+use crate::sph::refinement::{FollowMargins, LevelMap, Levels, OrientedBox};
 
-/// One `[[refinement]]` box.
+/// One `[[refinement]]` box: fixed (`min`, `max`, `angle`) or following a body (`body` with the
+/// margins `ahead`, `sides`, `wake`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RefinementDecl {
     /// The level wanted inside (0, the default, the finest).
     #[serde(default)]
     pub level: u32,
-    /// The box's lower corner before it is turned.
-    pub min: [Real; 2],
+    /// A fixed box's lower corner before it is turned.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min: Option<[Real; 2]>,
     /// Its upper corner.
-    pub max: [Real; 2],
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max: Option<[Real; 2]>,
     /// The box turned about its centre by this angle (radians; default 0).
     #[serde(default)]
     pub angle: Real,
+    /// The body the box follows (its name): the box around the body's outline with the margins
+    /// below, carried by the body's motion.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub body: Option<String>,
+    /// Margin beyond the body's front along its heading (m; a swimmer's head, a rigid body's +x).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ahead: Option<Real>,
+    /// Margin beyond either side, across the heading (m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sides: Option<Real>,
+    /// Margin beyond the body's back, along its wake (m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wake: Option<Real>,
 }
 
 impl Scene {
@@ -66,7 +82,7 @@ impl Scene {
                 (s.solver_config(), s.particles())
             })
             .collect();
-        RefinedSolver::new(levels, map, self.lattice_origin())
+        RefinedSolver::new(levels, map, self.lattice_origin(), self.followers()?)
             .map_err(|e| invalid("refinement", e.to_string()))
     }
 
@@ -91,8 +107,21 @@ impl Scene {
             .map_err(|e| invalid("refinement", e.to_string()))?;
         let mut regions = Vec::with_capacity(self.refinement.len());
         let origin = self.lattice_origin();
+        let followers = self.followers()?;
         for (k, r) in self.refinement.iter().enumerate() {
-            let (mut min, mut max) = (Vector::from(r.min), Vector::from(r.max));
+            if let Some(f) = followers.iter().find(|f| f.region == k) {
+                let setup = self.body[f.body].setup(self.dx(), origin, self.ghost_depth());
+                let b = f.local.placed(setup.centre(), setup.body.initial.angle);
+                regions.push((b, r.level as usize));
+                continue;
+            }
+            let (Some(min), Some(max)) = (r.min, r.max) else {
+                return Err(invalid(
+                    format!("refinement[{k}]"),
+                    "a box needs min and max, or a body to follow",
+                ));
+            };
+            let (mut min, mut max) = (Vector::from(min), Vector::from(max));
             if r.angle == 0.0 {
                 // Out to the next coarser lattice's lines, so that no lattice point of either
                 // level lies on an edge and the owners of the two levels tile the domain.
@@ -106,11 +135,70 @@ impl Scene {
                 .map_err(|e| invalid(format!("refinement[{k}]"), e.to_string()))?;
             regions.push((b, r.level as usize));
         }
-        let map =
-            LevelMap::new(levels, regions).map_err(|e| invalid("refinement", e.to_string()))?;
+        let d = &self.domain;
+        let periods = [0, 1].map(|a| d.periodic[a].then(|| d.max[a] - d.min[a]));
+        let map = LevelMap::new(levels, regions)
+            .map_err(|e| invalid("refinement", e.to_string()))?
+            .with_periods(periods);
         map.check_nesting()
             .map_err(|e| invalid("refinement", e.to_string()))?;
         Ok(map)
+    }
+
+    /// The boxes that follow a body: each in the body's frame around its outline at t = 0 with
+    /// its margins, the heading the body's −x for a swimmer (its head), +x for a rigid body.
+    fn followers(&self) -> Result<Vec<Follower>, SceneError> {
+        let mut out = Vec::new();
+        for (k, r) in self.refinement.iter().enumerate() {
+            let Some(name) = &r.body else { continue };
+            let field = |f: &str| format!("refinement[{k}].{f}");
+            let Some(body) = self.body.iter().position(|b| &b.name == name) else {
+                return Err(invalid(
+                    field("body"),
+                    format!("no body named `{name}` in the scene"),
+                ));
+            };
+            let margin = |f: &str, v: Option<Real>| {
+                v.filter(|m| m.is_finite() && *m >= 0.0).ok_or_else(|| {
+                    invalid(
+                        field(f),
+                        "a box that follows a body needs ahead, sides and wake, each finite and >= 0 (m)",
+                    )
+                })
+            };
+            let margins = FollowMargins {
+                ahead: margin("ahead", r.ahead)?,
+                sides: margin("sides", r.sides)?,
+                wake: margin("wake", r.wake)?,
+            };
+            let decl = &self.body[body];
+            let setup = decl.setup(self.dx(), self.lattice_origin(), self.ghost_depth());
+            // The solid's own frame: its centre and angle at t = 0 (the solver places the box
+            // with the solid's state).
+            let (pos, turn) = (
+                setup.centre(),
+                crate::math::Rotation::new(-setup.body.initial.angle),
+            );
+            let outline: Vec<Vector> = setup
+                .outline
+                .iter()
+                .flatten()
+                .map(|&p| turn.apply(p - pos))
+                .collect();
+            let heading = if decl.undulation.is_some() {
+                crate::math::PI
+            } else {
+                0.0
+            };
+            let local = OrientedBox::following(&outline, heading, margins)
+                .map_err(|e| invalid(format!("refinement[{k}]"), e.to_string()))?;
+            out.push(Follower {
+                region: k,
+                body,
+                local,
+            });
+        }
+        Ok(out)
     }
 
     /// `[[refinement]]`: finite corners with min < max, a level below [`MAX_LEVELS`] − 1, each box
@@ -121,19 +209,44 @@ impl Scene {
         if self.refinement.is_empty() {
             return Ok(());
         }
+        let followed: Vec<&String> = self
+            .refinement
+            .iter()
+            .filter_map(|r| r.body.as_ref())
+            .collect();
+        if let Some(first) = followed.first() {
+            if followed.len() != self.refinement.len() || followed.iter().any(|b| b != first) {
+                return Err(invalid(
+                    "refinement",
+                    "boxes that follow a body must all follow the same body (so that they stay nested as it moves)",
+                ));
+            }
+        }
         for (k, r) in self.refinement.iter().enumerate() {
             let field = |f: &str| format!("refinement[{k}].{f}");
-            if r.min.iter().chain(&r.max).any(|v| !v.is_finite()) {
-                return Err(invalid(field("min"), "the corners must be finite"));
-            }
-            if (0..2).any(|a| r.min[a] >= r.max[a]) {
-                return Err(invalid(
-                    field("max"),
-                    format!(
-                        "must exceed min on both axes ({:?} against {:?})",
-                        r.max, r.min
-                    ),
-                ));
+            if r.body.is_some() {
+                if r.min.is_some() || r.max.is_some() {
+                    return Err(invalid(
+                        field("body"),
+                        "a box follows a body or has min and max, not both",
+                    ));
+                }
+            } else {
+                let (Some(min), Some(max)) = (r.min, r.max) else {
+                    return Err(invalid(
+                        format!("refinement[{k}]"),
+                        "a box needs min and max, or a body to follow",
+                    ));
+                };
+                if min.iter().chain(&max).any(|v| !v.is_finite()) {
+                    return Err(invalid(field("min"), "the corners must be finite"));
+                }
+                if (0..2).any(|a| min[a] >= max[a]) {
+                    return Err(invalid(
+                        field("max"),
+                        format!("must exceed min on both axes ({max:?} against {min:?})"),
+                    ));
+                }
             }
             if !r.angle.is_finite() {
                 return Err(invalid(field("angle"), "must be finite"));
@@ -149,10 +262,11 @@ impl Scene {
                 ));
             }
         }
-        if !self.body.is_empty() && self.solids().iter().any(|s| s.moves()) {
+        let solids = self.solids();
+        if self.followers()?.is_empty() && solids.iter().any(|s| s.moves()) {
             return Err(invalid(
                 "refinement",
-                "refinement does not support solids (`[[body]]`) that move yet",
+                "a solid that moves needs boxes that follow it (`body = ...`): it would leave fixed boxes",
             ));
         }
         if self.pipeline().crowding_time_step {

@@ -140,14 +140,7 @@ impl Boundary {
                     .iter()
                     .map(|g| rot.apply_inverse(g - body.initial.pos) - u.head)
                     .collect();
-                let total: Real = s.ghost_volumes.iter().sum();
-                let moment: Vector = s
-                    .ghosts
-                    .iter()
-                    .zip(&s.ghost_volumes)
-                    .map(|(g, v)| g * *v)
-                    .sum();
-                body.initial.pos = moment / total.max(Real::MIN_POSITIVE);
+                body.initial.pos = s.centre();
                 Deformation::new(u, material, body.dofs[2].is_free())
             });
             for (g, v) in s.ghosts.iter().zip(&s.ghost_volumes) {

@@ -777,10 +777,9 @@ impl Solver {
 
     /// Undoes the last completed step (a refined scene whose other level failed the same step):
     /// the state is the one the step started from, bit for bit, solids' states and loads
-    /// included. Only for a solver without free solids and without reordering (the refined
-    /// levels'), right after the step.
+    /// included (a free solid's added-mass watch is not put back). Only for a solver without
+    /// reordering (the refined levels'), right after the step.
     pub fn undo_step(&mut self) {
-        debug_assert!(self.boundary.as_ref().is_none_or(|b| !b.free));
         if self.steps == 0 {
             return;
         }

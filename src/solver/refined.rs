@@ -22,7 +22,7 @@ use crate::sph::neighbors::{Metric, NeighbourError};
 use crate::sph::particles::{ParticleSet, PermuteScratch};
 use crate::sph::refinement::{
     adapt_pair, fill_companions, initial_role, velocity_gradient, AdaptCount, CellIndex, LevelMap,
-    LevelParticles, MlsError, Role, SourceLevel,
+    LevelParticles, MlsError, OrientedBox, Role, SourceLevel,
 };
 
 /// Why a refined scene cannot be built.
@@ -134,6 +134,19 @@ pub struct RefinedState {
     stats: RefinementStats,
 }
 
+/// A refinement region carried by a body's rigid motion: region `region` of the map is `local`
+/// (in the body's frame, `OrientedBox::following`) placed at solid `body`'s position and angle
+/// (the angle plus the undulation's recoil angle θ_d for a deforming solid).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Follower {
+    /// The region's index in the map.
+    pub region: usize,
+    /// The solid's index (scene order).
+    pub body: usize,
+    /// The region in the solid's frame.
+    pub local: OrientedBox,
+}
+
 /// The solvers of a refined scene's levels (level 0 the finest) and the refinement between them.
 #[derive(Debug, Clone)]
 pub struct RefinedSolver {
@@ -148,6 +161,11 @@ pub struct RefinedSolver {
     stats: RefinementStats,
     /// Each level's roles, marks and next id before the refinement step, put back if it fails.
     backup: Vec<(Vec<Role>, Vec<bool>, u32)>,
+    /// The regions that follow a body, placed after every step from the finest level's pose of it.
+    followers: Vec<Follower>,
+    /// Scratch: the finest level's solid and deformation states, handed to the coarser levels.
+    body_states: Vec<crate::body::BodyState>,
+    deformation_states: Vec<super::deformation::DeformationState>,
     /// The volume constraint over the whole scene: the owners' initial volume A0 of all levels
     /// (`None`: the scene has none). Each level's own constraint is off: a level's volume changes
     /// as particles split, leave and change roles.
@@ -163,8 +181,9 @@ impl RefinedSolver {
     /// time step is not supported yet.
     pub fn new(
         levels: Vec<(SolverConfig, ParticleSet)>,
-        map: LevelMap,
+        mut map: LevelMap,
         origin: Vector,
+        followers: Vec<Follower>,
     ) -> Result<Self, RefinedError> {
         if levels.len() != map.levels().count() || levels.len() < 2 {
             return Err(RefinedError::LevelCount {
@@ -177,10 +196,16 @@ impl RefinedSolver {
         let mut solvers = Vec::with_capacity(levels.len());
         let mut parts = Vec::with_capacity(levels.len());
         for (level, (mut config, particles)) in levels.into_iter().enumerate() {
-            if config.solids.iter().any(|s| s.moves()) {
-                return Err(RefinedError::Unsupported {
-                    what: "solids that move",
-                });
+            if level == 0 {
+                for f in &followers {
+                    let Some(solid) = config.solids.get(f.body) else {
+                        return Err(RefinedError::Unsupported {
+                            what: "a region that follows no solid",
+                        });
+                    };
+                    let angle = solid.body.initial.angle;
+                    map.set_region(f.region, f.local.placed(solid.centre(), angle));
+                }
             }
             check_solids_inside(&map, level, &config.solids)?;
             if config.pipeline.crowding_time_step {
@@ -235,6 +260,9 @@ impl RefinedSolver {
             permute: PermuteScratch::default(),
             stats: RefinementStats::default(),
             backup: Vec::new(),
+            followers,
+            body_states: Vec::new(),
+            deformation_states: Vec::new(),
             volume: None,
         };
         // Owners first, their rates evaluated, then the companions filled from them.
@@ -362,7 +390,51 @@ impl RefinedSolver {
             part.next_id = state.next_id[l];
         }
         self.stats = state.stats;
+        self.place_followers();
         Ok(())
+    }
+
+    /// After every level stepped: each coarser level's solids take the finest level's states
+    /// (their own stepped from loads of companions only, which mean nothing), and the regions
+    /// that follow a solid move with it.
+    fn follow_the_finest_bodies(&mut self) {
+        let (finest, coarser) = self.levels.split_at_mut(1);
+        if let Some(b0) = &finest[0].boundary {
+            if b0.moving {
+                self.body_states.clear();
+                self.body_states.extend(b0.states());
+                self.deformation_states.clear();
+                self.deformation_states.extend(b0.deformation_states());
+                for s in coarser {
+                    let t = s.time;
+                    if let Some(b) = &mut s.boundary {
+                        b.set_states(&self.body_states, &self.deformation_states, t);
+                    }
+                }
+            }
+        }
+        self.place_followers();
+    }
+
+    /// Places the regions that follow a solid at the finest level's pose of it.
+    fn place_followers(&mut self) {
+        let Some(b) = &self.levels[0].boundary else {
+            return;
+        };
+        for f in &self.followers {
+            let Some(s) = b.solids.get(f.body) else {
+                continue;
+            };
+            let recoil = b
+                .deform
+                .get(f.body)
+                .and_then(Option::as_ref)
+                .map_or(0.0, |d| d.state.angle);
+            self.map.set_region(
+                f.region,
+                f.local.placed(s.state.pos, s.state.angle + recoil),
+            );
+        }
     }
 
     /// The least stable step of all levels.
@@ -386,6 +458,7 @@ impl RefinedSolver {
                 return Err(e);
             }
         }
+        self.follow_the_finest_bodies();
         self.backup.resize_with(n, Default::default);
         for (b, p) in self.backup.iter_mut().zip(&self.parts) {
             b.0.clone_from(&p.roles);
@@ -403,6 +476,7 @@ impl RefinedSolver {
             for s in &mut self.levels {
                 s.undo_step();
             }
+            self.place_followers();
             for (b, p) in self.backup.iter().zip(&mut self.parts) {
                 p.roles.clone_from(&b.0);
                 p.split.clone_from(&b.1);

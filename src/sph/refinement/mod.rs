@@ -36,6 +36,6 @@ pub use layout::initial_role;
 #[cfg(test)]
 pub use layout::{level_sites, Site};
 pub use levels::{LevelError, Levels};
-pub use region::{LevelMap, OrientedBox, Role};
+pub use region::{FollowMargins, LevelMap, OrientedBox, Role};
 pub use split::{split_in_four, Daughter, Parent};
 pub use transfer::{fill_companions, velocity_gradient, FillCount, SourceLevel};

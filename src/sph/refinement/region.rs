@@ -225,6 +225,10 @@ pub enum Role {
 pub struct LevelMap {
     levels: Levels,
     regions: Vec<(OrientedBox, usize)>,
+    /// The domain's period along x and y (∞ on an open axis): distances to a region are taken
+    /// to the nearest periodic image of the point, so a region that follows a body across a
+    /// periodic edge keeps its particles on both sides.
+    periods: [Real; 2],
 }
 
 impl LevelMap {
@@ -239,7 +243,38 @@ impl LevelMap {
                 });
             }
         }
-        Ok(Self { levels, regions })
+        Ok(Self {
+            levels,
+            regions,
+            periods: [Real::INFINITY; 2],
+        })
+    }
+
+    /// This map over a domain periodic with these lengths (`None`: open axis).
+    pub fn with_periods(mut self, periods: [Option<Real>; 2]) -> Self {
+        self.periods = periods.map(|p| p.unwrap_or(Real::INFINITY));
+        self
+    }
+
+    /// Signed distance from x to region b, from x's nearest periodic image to b's centre.
+    fn distance(&self, b: &OrientedBox, x: Vector) -> Real {
+        let d = x - b.center();
+        let mut image = x;
+        for a in 0..2 {
+            let p = self.periods[a];
+            if p.is_finite() {
+                image[a] -= p * (d[a] / p).round();
+            }
+        }
+        b.signed_distance(image)
+    }
+
+    /// Moves region `index` to `region` (a region that follows a body; its level stays). An index
+    /// beyond the regions is ignored.
+    pub fn set_region(&mut self, index: usize, region: OrientedBox) {
+        if let Some(r) = self.regions.get_mut(index) {
+            r.0 = region;
+        }
     }
 
     /// The levels.
@@ -297,7 +332,7 @@ impl LevelMap {
     pub fn wanted_level(&self, x: Vector) -> usize {
         self.regions
             .iter()
-            .filter(|(b, _)| b.signed_distance(x) <= 0.0)
+            .filter(|(b, _)| self.distance(b, x) <= 0.0)
             .map(|&(_, l)| l)
             .min()
             .unwrap_or(self.levels.coarsest())
@@ -308,7 +343,7 @@ impl LevelMap {
         self.regions
             .iter()
             .filter(|&&(_, l)| l <= level)
-            .map(|(b, _)| b.signed_distance(x))
+            .map(|(b, _)| self.distance(b, x))
             .fold(Real::INFINITY, Real::min)
     }
 
@@ -452,5 +487,23 @@ mod tests {
                 ..
             })
         ));
+    }
+
+    #[test]
+    fn a_region_across_a_periodic_edge_holds_the_points_on_both_sides() {
+        let levels = Levels::new(0.05, 2).unwrap();
+        // A box centred on x = 1.9 in a domain periodic in x with length 2: it reaches to 2.1,
+        // that is to 0.1 on the other side.
+        let b = OrientedBox::new(v(1.9, 0.5), v(0.2, 0.2), 0.0).unwrap();
+        let open = LevelMap::new(levels, vec![(b, 0)]).unwrap();
+        let map = open.clone().with_periods([Some(2.0), None]);
+        assert_eq!(map.wanted_level(v(0.05, 0.5)), 0);
+        assert_eq!(open.wanted_level(v(0.05, 0.5)), 1);
+        assert_eq!(map.wanted_level(v(1.8, 0.5)), 0);
+        assert_eq!(map.wanted_level(v(0.15, 0.5)), 1);
+        assert!((map.distance_to_level(v(0.15, 0.5), 0) - 0.05).abs() < 1e-12);
+        // A point the box holds without wrapping is measured exactly as before.
+        let x = v(1.85, 0.45);
+        assert_eq!(map.distance_to_level(x, 0), b.signed_distance(x));
     }
 }

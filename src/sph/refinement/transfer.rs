@@ -320,14 +320,9 @@ mod tests {
             fill_companions(c, cr, Role::Overlapped, source(f, fr, fk, fi), &OpenMetric).unwrap();
         }
         let (c, roles, _, _) = &sets[2];
-        for k in 0..c.len() {
+        for (k, role) in roles.iter().enumerate() {
             let (u, rho) = exact(c.pos[k]);
-            assert!(
-                (c.vel[k] - u).norm() < 1e-9,
-                "{:?} at {}",
-                roles[k],
-                c.pos[k]
-            );
+            assert!((c.vel[k] - u).norm() < 1e-9, "{role:?} at {}", c.pos[k]);
             assert!((c.rho[k] - rho).abs() < 1e-8);
         }
     }
