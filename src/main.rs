@@ -707,11 +707,7 @@ fn run(
             .refined_solver()
             .context("building the refined scene")?;
         if !explain_only {
-            bail!(
-                "scene `{}` declares [[refinement]]: refined scenes run under `sph-cosim validate \
-                 vortex_advection` only so far; `run --explain` lists their levels",
-                scene.name
-            );
+            return run_refined(&scene, refined, probes_csv, vtk, checkpoint);
         }
         let total = refined.levels().iter().map(|s| s.particles().len()).sum();
         explain(&scene, total, &packing.unwrap_or_default());
@@ -916,6 +912,75 @@ fn run(
             st.shift_limit_hits, st.shifts
         );
     }
+    result.map(|_| ()).map_err(anyhow::Error::from)
+}
+
+/// `run` of a refined scene (`[[refinement]]`): every level stepped together to the end, then a
+/// summary (time, each level's particles, wall time, the refinement's splits and removals, the
+/// largest density deviation over all levels). Frames, checkpoints and probes are not written for
+/// refined scenes yet: asked for, they are an error before the run.
+fn run_refined(
+    scene: &Scene,
+    mut refined: sph_cosim::solver::refined::RefinedSolver,
+    probes_csv: Option<&std::path::Path>,
+    vtk: Option<VtkOutput>,
+    checkpoint: Option<Checkpoint>,
+) -> Result<()> {
+    let unsupported = [
+        (vtk.is_some(), "--vtk"),
+        (checkpoint.is_some(), "--checkpoint"),
+        (probes_csv.is_some(), "--probes"),
+    ];
+    if let Some((_, flag)) = unsupported.iter().find(|(asked, _)| *asked) {
+        bail!(
+            "{flag}: not written for refined scenes yet (scene `{}` declares [[refinement]]); \
+             run it without {flag}, or see `sph-cosim validate`",
+            scene.name
+        );
+    }
+    let end = scene.time.end;
+    let count = |r: &sph_cosim::solver::refined::RefinedSolver| -> usize {
+        r.levels().iter().map(|s| s.particles().len()).sum()
+    };
+    eprintln!(
+        "running {} with {} particles on {} levels to t = {end} ({}, {} threads)",
+        scene.name,
+        count(&refined),
+        refined.levels().len(),
+        scene.numerics.integrator.name(),
+        rayon::current_num_threads()
+    );
+    let started = Instant::now();
+    let mut progress = Progress::new();
+    let result = refined.advance_to(end, |r| progress.update(&r.levels()[0], end));
+    progress.finish();
+    let wall = started.elapsed().as_secs_f64();
+    let st = *refined.stats();
+    println!("summary of {}:", scene.name);
+    println!(
+        "  time            {:.6e} of {end:e} ({} steps)",
+        refined.time(),
+        refined.steps()
+    );
+    for (l, s) in refined.levels().iter().enumerate() {
+        let roles = refined.roles(l);
+        let owners = roles.iter().filter(|&&x| x == Role::Owner).count();
+        println!(
+            "  level {l}         dx = {:.4e}, {} particles ({owners} owners)",
+            s.config().fluid.dx,
+            s.particles().len()
+        );
+    }
+    println!("  particles       {} on all levels", count(&refined));
+    println!(
+        "  wall time       {wall:.2} s ({:.3e} particle-steps/s)",
+        count(&refined) as f64 * refined.steps() as f64 / wall.max(1e-12)
+    );
+    println!(
+        "  refinement      {} splits, {} removals, {} fills ({} by Shepard)",
+        st.splits, st.removals, st.fills, st.shepard_fills
+    );
+    println!("  max |rho/rho0-1| {:.4e}", refined.max_density_deviation());
     result.map(|_| ()).map_err(anyhow::Error::from)
 }
 

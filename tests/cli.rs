@@ -1070,8 +1070,8 @@ fn fmu_packs_the_description_the_library_and_the_scene() {
 }
 
 /// A refined scene: `validate vortex_advection` runs it and reports the refinement's counts,
-/// `run --explain` lists the refinement passes and the levels, `run` itself refuses it (refined
-/// scenes run under `validate` only so far), and a bad box is refused naming the field.
+/// `run --explain` lists the refinement passes and the levels, `run` steps it (without frames so
+/// far), and a bad box is refused naming the field.
 #[test]
 fn a_refined_vortex_validates_and_explains_its_levels() {
     // At 20 per unit the fine band is 4Δx_0 + Δx_1 = 0.3 wide: it must fit the periodic box.
@@ -1131,6 +1131,7 @@ fn a_refined_vortex_validates_and_explains_its_levels() {
     ]));
     assert!(!plain.contains("refinement_step"), "{plain}");
 
+    // `run` steps every level and sums up; frames are not written for refined scenes yet.
     let o = sph(&[
         "run",
         "vortex_advection",
@@ -1138,9 +1139,27 @@ fn a_refined_vortex_validates_and_explains_its_levels() {
         "20",
         "--set",
         refine,
+        "--until",
+        "0.05",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    assert!(
+        text.contains("summary of vortex_advection") && text.contains("splits"),
+        "{text}"
+    );
+    let o = sph(&[
+        "run",
+        "vortex_advection",
+        "--resolution",
+        "20",
+        "--set",
+        refine,
+        "--vtk",
+        "frames",
     ]);
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("validate"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--vtk"), "{}", stderr(&o));
 
     let o = sph(&[
         "validate",

@@ -39,7 +39,7 @@ fn refined(fine: usize, end: Real) -> (Scene, RefinedSolver) {
 }
 
 fn owner_volume(s: &RefinedSolver) -> Real {
-    (0..2)
+    (0..s.levels().len())
         .map(|l| {
             let p = s.levels()[l].particles();
             let roles = s.roles(l);
@@ -168,19 +168,6 @@ fn cylinder(end: Real) -> RefinedSolver {
     .unwrap()
 }
 
-fn owner_volume_of(s: &RefinedSolver) -> Real {
-    (0..s.levels().len())
-        .map(|l| {
-            let p = s.levels()[l].particles();
-            let roles = s.roles(l);
-            (0..p.len())
-                .filter(|&i| roles[i] == Role::Owner)
-                .map(|i| p.mass[i] / p.rho[i])
-                .sum::<Real>()
-        })
-        .sum()
-}
-
 /// A solid in a refined scene: every level has it (ghosts at its own spacing), its loads are the
 /// finest level's, the owners of all levels keep the fluid's volume (the scene-wide volume
 /// constraint), and mass is exact through the splits and removals.
@@ -191,7 +178,7 @@ fn a_refined_cylinder_takes_its_loads_from_the_finest_level_and_keeps_the_volume
     for l in s.levels() {
         assert!(l.boundary().is_some_and(|b| !b.is_empty()));
     }
-    let v0 = owner_volume_of(&s);
+    let v0 = owner_volume(&s);
     let mass = |s: &RefinedSolver, l: usize| -> Real {
         let p = s.levels()[l].particles();
         let roles = s.roles(l);
@@ -204,7 +191,7 @@ fn a_refined_cylinder_takes_its_loads_from_the_finest_level_and_keeps_the_volume
     s.advance_to(3.0, |_| {}).unwrap();
     let st = *s.stats();
     assert!(st.splits > 0 && st.removals > 0, "{st:?}");
-    let v = owner_volume_of(&s);
+    let v = owner_volume(&s);
     assert!((v - v0).abs() < 1e-9 * v0, "owner volume {v0} -> {v}");
     // Owners change level a whole particle at a time: the owner mass moves by whole particles,
     // within a column of coarse ones (up to 2 × 7 D tall at Δx_2 = 0.5, m = 0.25).

@@ -266,11 +266,7 @@ pub fn cylinder_refined(
     record.finish(scene, metrics);
     metrics.insert(
         "max_density_deviation".into(),
-        refined
-            .levels()
-            .iter()
-            .map(|s| s.diagnostics().max_density_deviation)
-            .fold(0.0, Real::max),
+        refined.max_density_deviation(),
     );
     Ok(())
 }

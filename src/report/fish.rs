@@ -165,11 +165,7 @@ pub fn fish_free_refined(
     let periods = period_means_refined(scene, refined, progress)?;
     metrics.insert(
         "max_density_deviation".into(),
-        refined
-            .levels()
-            .iter()
-            .map(|s| s.diagnostics().max_density_deviation)
-            .fold(0.0, Real::max),
+        refined.max_density_deviation(),
     );
     Ok(cruise_metrics(scene, &periods, metrics))
 }

@@ -337,6 +337,14 @@ impl RefinedSolver {
         &self.stats
     }
 
+    /// The largest |ρ/ρ0 − 1| over every level's particles.
+    pub fn max_density_deviation(&self) -> Real {
+        self.levels
+            .iter()
+            .map(|s| s.diagnostics().max_density_deviation)
+            .fold(0.0, Real::max)
+    }
+
     /// The time (all levels share it).
     pub fn time(&self) -> Real {
         self.levels[0].time()
