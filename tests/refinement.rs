@@ -169,8 +169,7 @@ fn cylinder(end: Real) -> RefinedSolver {
 }
 
 /// A solid in a refined scene: every level has it (ghosts at its own spacing), its loads are the
-/// finest level's, the owners of all levels keep the fluid's volume (the scene-wide volume
-/// constraint), and mass is exact through the splits and removals.
+/// finest level's, and the owners' volume and mass move only by whole particles changing level.
 #[test]
 fn a_refined_cylinder_takes_its_loads_from_the_finest_level_and_keeps_the_volume() {
     let mut s = cylinder(3.0);
@@ -191,8 +190,13 @@ fn a_refined_cylinder_takes_its_loads_from_the_finest_level_and_keeps_the_volume
     s.advance_to(3.0, |_| {}).unwrap();
     let st = *s.stats();
     assert!(st.splits > 0 && st.removals > 0, "{st:?}");
+    // The constraint corrects the integration's drift only: the owner volume moves by what the
+    // refinement steps move between levels, whole particles (bounded as the mass below, ρ0 = 1).
     let v = owner_volume(&s);
-    assert!((v - v0).abs() < 1e-9 * v0, "owner volume {v0} -> {v}");
+    assert!(
+        (v - v0).abs() < 14.0 * 0.25 / 0.5,
+        "owner volume {v0} -> {v}"
+    );
     // Owners change level a whole particle at a time: the owner mass moves by whole particles,
     // within a column of coarse ones (up to 2 × 7 D tall at Δx_2 = 0.5, m = 0.25).
     let m: Real = (0..3).map(|l| mass(&s, l)).sum();

@@ -132,6 +132,8 @@ pub struct RefinedState {
     split: Vec<Vec<bool>>,
     next_id: Vec<u32>,
     stats: RefinementStats,
+    /// The volume constraint's target A0 when saved.
+    volume: Option<Real>,
 }
 
 /// A refinement region carried by a body's rigid motion: region `region` of the map is `local`
@@ -166,9 +168,10 @@ pub struct RefinedSolver {
     /// Scratch: the finest level's solid and deformation states, handed to the coarser levels.
     body_states: Vec<crate::body::BodyState>,
     deformation_states: Vec<super::deformation::DeformationState>,
-    /// The volume constraint over the whole scene: the owners' initial volume A0 of all levels
-    /// (`None`: the scene has none). Each level's own constraint is off: a level's volume changes
-    /// as particles split, leave and change roles.
+    /// The volume constraint over the whole scene: the owners' volume A0 of all levels, moved by
+    /// what each refinement step moves between levels (`None`: the scene has none). Each
+    /// level's own constraint is off: a level's volume changes as particles split, leave and
+    /// change roles.
     volume: Option<Real>,
 }
 
@@ -289,13 +292,13 @@ impl RefinedSolver {
     /// Σ m_i/ρ_i over the owners of every level (the fluid's volume; summed in order, so the
     /// same for any thread count).
     fn owner_volume(&self) -> Real {
-        self.levels
-            .iter()
-            .map(|s| {
-                let p = &s.particles;
-                (0..s.owners).map(|i| p.mass[i] / p.rho[i]).sum::<Real>()
-            })
-            .sum()
+        self.levels.iter().map(Self::level_owner_volume).sum()
+    }
+
+    /// Σ m_i/ρ_i over one level's owners, in order.
+    fn level_owner_volume(s: &Solver) -> Real {
+        let p = &s.particles;
+        (0..s.owners).map(|i| p.mass[i] / p.rho[i]).sum()
     }
 
     /// The `volume_constraint` pass over the whole scene (`solver::passes::volume_constraint`'s
@@ -363,6 +366,7 @@ impl RefinedSolver {
             split: self.parts.iter().map(|p| p.split.clone()).collect(),
             next_id: self.parts.iter().map(|p| p.next_id).collect(),
             stats: self.stats,
+            volume: self.volume,
         }
     }
 
@@ -398,6 +402,9 @@ impl RefinedSolver {
             part.next_id = state.next_id[l];
         }
         self.stats = state.stats;
+        if self.volume.is_some() {
+            self.volume = state.volume;
+        }
         self.place_followers();
         Ok(())
     }
@@ -474,6 +481,7 @@ impl RefinedSolver {
             b.2 = p.next_id;
         }
         let stats = self.stats;
+        let before = self.volume.map(|_| self.owner_volume());
         let refined = match self.metric {
             MetricKind::Open(m) => self.refine(&m),
             MetricKind::Periodic(m) => self.refine(&m),
@@ -503,6 +511,17 @@ impl RefinedSolver {
                 x,
                 y,
             });
+        }
+        if let (Some(a0), Some(before)) = (self.volume.as_mut(), before) {
+            // The refinement step moves owners between levels a whole particle at a time: the
+            // volume it moves is bookkeeping, not compression, so it goes into the target and
+            // the constraint corrects only the drift of the integration.
+            let after = self
+                .levels
+                .iter()
+                .map(Self::level_owner_volume)
+                .sum::<Real>();
+            *a0 += after - before;
         }
         self.constrain_volume();
         Ok(dt)
