@@ -292,21 +292,26 @@ impl RefinedSolver {
     /// Σ m_i/ρ_i over the owners of every level (the fluid's volume; summed in order, so the
     /// same for any thread count).
     fn owner_volume(&self) -> Real {
-        self.levels.iter().map(Self::level_owner_volume).sum()
-    }
-
-    /// Σ m_i/ρ_i over one level's owners, in order.
-    fn level_owner_volume(s: &Solver) -> Real {
-        let p = &s.particles;
-        (0..s.owners).map(|i| p.mass[i] / p.rho[i]).sum()
+        self.levels
+            .iter()
+            .map(|s| {
+                let p = &s.particles;
+                (0..s.owners).map(|i| p.mass[i] / p.rho[i]).sum::<Real>()
+            })
+            .sum()
     }
 
     /// The `volume_constraint` pass over the whole scene (`solver::passes::volume_constraint`'s
     /// ρ_i ← ρ_i (Σ m_j/ρ_j)/A0, the sum over every level's owners, the factor applied to every
-    /// particle of every level); a uniform factor, so no pressure gradient changes.
-    fn constrain_volume(&mut self) {
-        if let Some(a0) = self.volume {
-            let factor = self.owner_volume() / a0;
+    /// particle of every level); a uniform factor, so no pressure gradient changes. `before` is
+    /// the owner volume before the refinement step: what that step moved between levels is
+    /// bookkeeping, not compression, so it goes into A0 and only the integration's drift is
+    /// corrected.
+    fn constrain_volume(&mut self, before: Real) {
+        let after = self.owner_volume();
+        if let Some(a0) = self.volume.as_mut() {
+            *a0 += after - before;
+            let factor = after / *a0;
             for s in &mut self.levels {
                 for r in &mut s.particles.rho {
                     *r *= factor;
@@ -512,18 +517,9 @@ impl RefinedSolver {
                 y,
             });
         }
-        if let (Some(a0), Some(before)) = (self.volume.as_mut(), before) {
-            // The refinement step moves owners between levels a whole particle at a time: the
-            // volume it moves is bookkeeping, not compression, so it goes into the target and
-            // the constraint corrects only the drift of the integration.
-            let after = self
-                .levels
-                .iter()
-                .map(Self::level_owner_volume)
-                .sum::<Real>();
-            *a0 += after - before;
+        if let Some(before) = before {
+            self.constrain_volume(before);
         }
-        self.constrain_volume();
         Ok(dt)
     }
 
