@@ -12,7 +12,9 @@ use sph_cosim::report::validation::{run_case, ValidationOptions, ValidationRepor
 use sph_cosim::report::vtk::VtkSeries;
 use sph_cosim::scene::packing::PackingReport;
 use sph_cosim::scene::{Scene, BUILTIN_SCENES};
+use sph_cosim::session::engine::{Engine, EngineState};
 use sph_cosim::session::Simulation;
+use sph_cosim::solver::refined::RefinedSolver;
 use sph_cosim::solver::{Integrator, Solver};
 use sph_cosim::sph::refinement::Role;
 
@@ -635,8 +637,8 @@ struct Checkpoint<'a> {
 
 impl Checkpoint<'_> {
     /// Writes the state to FILE.tmp and renames it to FILE, so that FILE is always a whole state.
-    fn write(&self, source: &str, solver: &Solver) -> Result<()> {
-        let bytes = Simulation::export_run(source, solver);
+    fn write(&self, source: &str, state: EngineState) -> Result<()> {
+        let bytes = Simulation::export_run(source, state);
         let mut tmp = self.file.as_os_str().to_owned();
         tmp.push(".tmp");
         let tmp = std::path::PathBuf::from(tmp);
@@ -646,12 +648,13 @@ impl Checkpoint<'_> {
     }
 }
 
-/// The scene TOML, the scene and the solver a `run` starts from; the packing report for a new run.
+/// The scene TOML, the scene and the engine a `run` starts from (a refined scene's levels where it
+/// declares `[[refinement]]`); the packing report for a new uniform run.
 fn run_start(
     start: &RunStart,
     until: Option<f64>,
     options: &ValidationOptions,
-) -> Result<(String, Scene, Solver, Option<PackingReport>)> {
+) -> Result<(String, Scene, Engine, Option<PackingReport>)> {
     let end_override = until.map(|t| format!("time.end={t:e}"));
     match start {
         RunStart::Scene(name) => {
@@ -661,10 +664,21 @@ fn run_start(
                 .with_context(|| format!("loading scene `{name}`"))?;
             let scene =
                 Scene::from_toml(&source).with_context(|| format!("loading scene `{name}`"))?;
+            if !scene.refinement.is_empty() {
+                let refined = scene
+                    .refined_solver()
+                    .context("building the refined scene")?;
+                return Ok((source, scene, Engine::Refined(Box::new(refined)), None));
+            }
             let (particles, packing) = scene.particles_and_packing();
             let solver =
                 Solver::new(scene.solver_config(), particles).context("building the solver")?;
-            Ok((source, scene, solver, Some(packing)))
+            Ok((
+                source,
+                scene,
+                Engine::Uniform(Box::new(solver)),
+                Some(packing),
+            ))
         }
         RunStart::Resume(file) => {
             let bytes =
@@ -672,7 +686,7 @@ fn run_start(
             let sim = Simulation::import(&bytes, u64::MAX)
                 .with_context(|| format!("--resume {}", file.display()))?;
             let mut source = sim.source().to_string();
-            let (mut scene, solver) = sim.into_scene_and_solver();
+            let (mut scene, solver) = sim.into_scene_and_engine();
             if let (Some(t), Some(o)) = (until, end_override) {
                 // The checkpoints this run writes carry its new end.
                 source = sph_cosim::scene::apply_overrides(&source, &[o])
@@ -701,36 +715,28 @@ fn run(
     vtk: Option<VtkOutput>,
     checkpoint: Option<Checkpoint>,
 ) -> Result<()> {
-    let (source, scene, mut solver, packing) = run_start(&start, until, &options)?;
-    if !scene.refinement.is_empty() {
-        let refined = scene
-            .refined_solver()
-            .context("building the refined scene")?;
-        if !explain_only {
-            return run_refined(&scene, refined, probes_csv, vtk, checkpoint);
+    let (source, scene, engine, packing) = run_start(&start, until, &options)?;
+    let mut solver = match engine {
+        Engine::Uniform(solver) => *solver,
+        Engine::Refined(refined) => {
+            return run_refined(
+                &start,
+                &source,
+                &scene,
+                *refined,
+                explain_only,
+                probes_csv,
+                vtk,
+                checkpoint,
+            )
         }
-        let total = refined.levels().iter().map(|s| s.particles().len()).sum();
-        explain(&scene, total, &packing.unwrap_or_default());
-        for (l, s) in refined.levels().iter().enumerate() {
-            let roles = refined.roles(l);
-            let count = |r: Role| roles.iter().filter(|&&x| x == r).count();
-            println!(
-                "  level {l}: dx = {:.4e}, h = {:.4e}, {} particles ({} owners, {} buffer, {} overlapped)",
-                s.config().fluid.dx,
-                s.config().fluid.h,
-                s.particles().len(),
-                count(Role::Owner),
-                count(Role::Buffer),
-                count(Role::Overlapped)
-            );
-        }
-        return Ok(());
-    }
+    };
     if explain_only {
         let packing = packing.unwrap_or_default();
         explain(&scene, solver.particles().len(), &packing);
         return Ok(());
     }
+
     match &packing {
         Some(p) if p.relaxed > 0 => eprintln!("{}", packing_line(p)),
         _ => {}
@@ -784,7 +790,7 @@ fn run(
         progress.update(s, end);
         if let Some(c) = &checkpoint {
             if last_checkpoint.elapsed() >= c.every && s.time() < end {
-                if let Err(e) = c.write(&source, s) {
+                if let Err(e) = c.write(&source, EngineState::Uniform(s.state())) {
                     checkpoint_error = Some(e);
                     return false;
                 }
@@ -807,7 +813,8 @@ fn run(
     }
     if let Some(c) = &checkpoint {
         // The end, or the last good state before a guard stopped the run.
-        c.write(&source, &solver).context("--checkpoint")?;
+        c.write(&source, EngineState::Uniform(solver.state()))
+            .context("--checkpoint")?;
         eprintln!(
             "checkpoint: t = {} written to {} (continue with `run --resume`)",
             solver.time(),
@@ -915,22 +922,41 @@ fn run(
     result.map(|_| ()).map_err(anyhow::Error::from)
 }
 
-/// `run` of a refined scene (`[[refinement]]`): every level stepped together to the end, then a
-/// summary (time, each level's particles, wall time, the refinement's splits and removals, the
-/// largest density deviation over all levels). Frames, checkpoints and probes are not written for
-/// refined scenes yet: asked for, they are an error before the run.
+/// `run` of a refined scene (`[[refinement]]`): `--explain` prints the passes and each level's
+/// particles; otherwise every level is stepped together to the end, with checkpoints as for a
+/// uniform run (`--resume` continues one), then a summary (time, each level's particles, wall
+/// time, the refinement's splits and removals, the largest density deviation over all levels).
+/// Frames and probes are not written for refined scenes yet: asked for, they are an error before
+/// the run.
+#[allow(clippy::too_many_arguments)]
 fn run_refined(
+    start: &RunStart,
+    source: &str,
     scene: &Scene,
-    mut refined: sph_cosim::solver::refined::RefinedSolver,
+    mut refined: RefinedSolver,
+    explain_only: bool,
     probes_csv: Option<&std::path::Path>,
     vtk: Option<VtkOutput>,
     checkpoint: Option<Checkpoint>,
 ) -> Result<()> {
-    let unsupported = [
-        (vtk.is_some(), "--vtk"),
-        (checkpoint.is_some(), "--checkpoint"),
-        (probes_csv.is_some(), "--probes"),
-    ];
+    if explain_only {
+        explain(scene, refined.particle_count(), &PackingReport::default());
+        for (l, s) in refined.levels().iter().enumerate() {
+            let roles = refined.roles(l);
+            let count = |r: Role| roles.iter().filter(|&&x| x == r).count();
+            println!(
+                "  level {l}: dx = {:.4e}, h = {:.4e}, {} particles ({} owners, {} buffer, {} overlapped)",
+                s.config().fluid.dx,
+                s.config().fluid.h,
+                s.particles().len(),
+                count(Role::Owner),
+                count(Role::Buffer),
+                count(Role::Overlapped)
+            );
+        }
+        return Ok(());
+    }
+    let unsupported = [(vtk.is_some(), "--vtk"), (probes_csv.is_some(), "--probes")];
     if let Some((_, flag)) = unsupported.iter().find(|(asked, _)| *asked) {
         bail!(
             "{flag}: not written for refined scenes yet (scene `{}` declares [[refinement]]); \
@@ -939,21 +965,53 @@ fn run_refined(
         );
     }
     let end = scene.time.end;
-    let count = |r: &sph_cosim::solver::refined::RefinedSolver| -> usize {
-        r.levels().iter().map(|s| s.particles().len()).sum()
-    };
+    let (t0, steps0) = (refined.time(), refined.steps());
+    if let RunStart::Resume(file) = start {
+        eprintln!(
+            "resuming {} from {} at t = {t0} (step {steps0})",
+            scene.name,
+            file.display()
+        );
+    }
     eprintln!(
         "running {} with {} particles on {} levels to t = {end} ({}, {} threads)",
         scene.name,
-        count(&refined),
+        refined.particle_count(),
         refined.levels().len(),
         scene.numerics.integrator.name(),
         rayon::current_num_threads()
     );
     let started = Instant::now();
     let mut progress = Progress::new();
-    let result = refined.advance_to(end, |r| progress.update(&r.levels()[0], end));
+    let mut checkpoint_error = None;
+    let mut last_checkpoint = Instant::now();
+    let result = refined.advance_while(end, |r| {
+        progress.update(&r.levels()[0], end);
+        if let Some(c) = &checkpoint {
+            if last_checkpoint.elapsed() >= c.every && r.time() < end {
+                if let Err(e) = c.write(source, EngineState::Refined(r.state())) {
+                    checkpoint_error = Some(e);
+                    return false;
+                }
+                last_checkpoint = Instant::now();
+            }
+        }
+        true
+    });
     progress.finish();
+    if let Some(e) = checkpoint_error {
+        return Err(e.context("--checkpoint"));
+    }
+    if let Some(c) = &checkpoint {
+        // The end, or the last good state before a guard stopped the run.
+        c.write(source, EngineState::Refined(refined.state()))
+            .context("--checkpoint")?;
+        eprintln!(
+            "checkpoint: t = {} written to {} (continue with `run --resume`)",
+            refined.time(),
+            c.file.display()
+        );
+    }
     let wall = started.elapsed().as_secs_f64();
     let st = *refined.stats();
     println!("summary of {}:", scene.name);
@@ -962,6 +1020,12 @@ fn run_refined(
         refined.time(),
         refined.steps()
     );
+    if steps0 > 0 {
+        println!(
+            "  resumed at      {t0:.6e} (step {steps0}); this run: {} steps",
+            refined.steps() - steps0
+        );
+    }
     for (l, s) in refined.levels().iter().enumerate() {
         let roles = refined.roles(l);
         let owners = roles.iter().filter(|&&x| x == Role::Owner).count();
@@ -971,10 +1035,13 @@ fn run_refined(
             s.particles().len()
         );
     }
-    println!("  particles       {} on all levels", count(&refined));
+    println!(
+        "  particles       {} on all levels",
+        refined.particle_count()
+    );
     println!(
         "  wall time       {wall:.2} s ({:.3e} particle-steps/s)",
-        count(&refined) as f64 * refined.steps() as f64 / wall.max(1e-12)
+        refined.particle_count() as f64 * (refined.steps() - steps0) as f64 / wall.max(1e-12)
     );
     println!(
         "  refinement      {} splits, {} removals, {} fills ({} by Shepard)",

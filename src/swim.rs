@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use sph_cosim::math::{Real, Vector};
-use sph_cosim::report::picture::{default_window, frame_size, vorticity, vorticity_rgb, View};
+use sph_cosim::report::picture::{default_window, frame_size, View};
 use sph_cosim::report::plots::png;
 use sph_cosim::report::validation::ValidationOptions;
 use sph_cosim::scene::{apply_overrides, builtin_source, Scene, ShapeDecl};
@@ -94,20 +94,8 @@ fn fish_frame(
     width: usize,
     scale: Option<Real>,
 ) -> (View, Vec<u8>) {
-    let (c, half, length) = default_window(scene, sim.solver());
-    let omega = vorticity(sim.solver());
-    let mut view = View::around(
-        c,
-        half,
-        length,
-        &omega,
-        &format!("{}: vorticity", scene.name),
-    );
-    if let Some(s) = scale {
-        view.scale = s;
-    }
-    let rgb = vorticity_rgb(sim.solver(), &omega, &view, width);
-    (view, rgb)
+    let (c, half, _) = default_window(scene, sim.solver());
+    sim.vorticity_frame(c, half, width, scale)
 }
 
 /// [`fish_frame`] as PNG.
@@ -253,7 +241,7 @@ pub fn swim(
     );
     println!(
         "  max |rho/rho0-1| {:.4e}",
-        sim.solver().diagnostics().max_density_deviation
+        sim.diagnostics().max_density_deviation
     );
     let (view, png) = fish_picture(&scene, &sim, 900, None);
     std::fs::write(&args.png, png).with_context(|| format!("writing {}", args.png.display()))?;

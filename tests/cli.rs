@@ -1161,6 +1161,61 @@ fn a_refined_vortex_validates_and_explains_its_levels() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("--vtk"), "{}", stderr(&o));
 
+    // A checkpoint of a refined run resumes (every level, roles and counters: the bit-exact
+    // continuation is the sessions' test); it ends near a run straight through (whose steps
+    // differ: each run fits equal steps to its own end).
+    let dir = scratch_dir("sph-refined-checkpoint");
+    let file = dir.join("vortex.state");
+    let f = file.to_str().unwrap();
+    let o = sph(&[
+        "run",
+        "vortex_advection",
+        "--resolution",
+        "20",
+        "--set",
+        refine,
+        "--until",
+        "0.05",
+        "--checkpoint",
+        f,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(file.is_file());
+    let resumed = sph(&["run", "--resume", f, "--until", "0.1"]);
+    assert!(resumed.status.success(), "{}", stderr(&resumed));
+    let straight = sph(&[
+        "run",
+        "vortex_advection",
+        "--resolution",
+        "20",
+        "--set",
+        refine,
+        "--until",
+        "0.1",
+    ]);
+    let deviation = |o: &std::process::Output| -> f64 {
+        let text = stdout(o);
+        let line = text
+            .lines()
+            .find(|l| l.contains("max |rho/rho0-1|"))
+            .unwrap_or_else(|| panic!("{text}"))
+            .to_string();
+        line.split_whitespace().last().unwrap().parse().unwrap()
+    };
+    let (a, b) = (deviation(&resumed), deviation(&straight));
+    assert!((a - b).abs() < 0.05 * b, "{a} vs {b}");
+    assert!(
+        stdout(&resumed).contains("time            1.000000e-1"),
+        "{}",
+        stdout(&resumed)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(
+        stdout(&resumed).contains("resumed at      5.000000e-2"),
+        "{}",
+        stdout(&resumed)
+    );
+
     let o = sph(&[
         "validate",
         "vortex_advection",

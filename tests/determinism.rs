@@ -169,10 +169,16 @@ fn a_checkpointed_run_resumes_bit_for_bit() {
             })
             .unwrap();
         assert!(!reached && first.time() < end, "{scene}: stopped part-way");
-        let bytes = Simulation::export_run(&source, &first);
-        let (resumed_scene, mut resumed) = Simulation::import(&bytes, u64::MAX)
+        let bytes = Simulation::export_run(
+            &source,
+            sph_cosim::session::engine::EngineState::Uniform(first.state()),
+        );
+        let (resumed_scene, engine) = Simulation::import(&bytes, u64::MAX)
             .unwrap()
-            .into_scene_and_solver();
+            .into_scene_and_engine();
+        let sph_cosim::session::engine::Engine::Uniform(mut resumed) = engine else {
+            panic!("{scene}: a uniform scene resumed as a refined one")
+        };
         assert_eq!(resumed_scene.time.end, end);
         assert_eq!(resumed.time().to_bits(), first.time().to_bits());
         resumed.advance_to(end, |_| {}).unwrap();

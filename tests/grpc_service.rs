@@ -1246,3 +1246,116 @@ async fn step_many_answers_each_entry_as_step_would() {
     assert_eq!(r.code(), Code::ResourceExhausted);
     server.stop().await;
 }
+
+/// A refined scene over the wire: Init reports its particles on all levels and its refinement
+/// passes; its fields are every level's owners; Save → Step → Restore → Step and Export → Import
+/// (on a fresh server) → Step repeat the outputs and the state bit for bit through splits.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_refined_session_is_bit_exact_through_save_restore_and_export_import() {
+    let req = proto::InitRequest {
+        scene: "vortex_advection".into(),
+        overrides: vec![
+            "resolution.particles=20".into(),
+            "refinement=[{ min = [0.4, 0.4], max = [1.2, 0.6] }]".into(),
+        ],
+        ..Default::default()
+    };
+    let server = TestServer::start(ServerOptions::default()).await;
+    let mut c = server.client().await;
+    let s = init(&mut c, req).await;
+    assert!(
+        s.init.passes.iter().any(|p| p == "refinement_step"),
+        "{:?}",
+        s.init.passes
+    );
+    let h = 0.05;
+    let mut t = 0.0;
+    for _ in 0..4 {
+        t = c
+            .step(step_req(&s, t, h, &[]))
+            .await
+            .unwrap()
+            .into_inner()
+            .time;
+    }
+    let mut stream = c
+        .get_fields(proto::GetFieldsRequest {
+            session_id: s.id.clone(),
+            fields: vec!["x".into(), "pressure".into()],
+            stride: 1,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let mut n = 0;
+    while let Some(chunk) = stream.message().await.unwrap() {
+        assert_eq!(chunk.x.len(), chunk.pressure.len());
+        n += chunk.x.len();
+    }
+    assert!(n > 0);
+    let state_id = c
+        .save_state(proto::SaveStateRequest {
+            session_id: s.id.clone(),
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .state_id;
+    let exported = fingerprint(&mut c, &s).await;
+    let two = |c: &mut sph_cosim::service::proto::co_simulation_client::CoSimulationClient<
+        tonic::transport::Channel,
+    >,
+               s: &Session| {
+        let (mut c, s) = (
+            c.clone(),
+            Session {
+                id: s.id.clone(),
+                init: s.init.clone(),
+            },
+        );
+        async move {
+            let a = c.step(step_req(&s, t, h, &[])).await.unwrap().into_inner();
+            let b = c
+                .step(step_req(&s, a.time, h, &[]))
+                .await
+                .unwrap()
+                .into_inner();
+            (
+                [bits(&a.outputs), bits(&b.outputs)],
+                fingerprint(&mut c, &s).await,
+            )
+        }
+    };
+    let original = two(&mut c, &s).await;
+    c.restore_state(proto::RestoreStateRequest {
+        session_id: s.id.clone(),
+        state_id,
+    })
+    .await
+    .unwrap();
+    assert_eq!(
+        two(&mut c, &s).await,
+        original,
+        "Save -> Step -> Restore -> Step"
+    );
+    server.stop().await;
+
+    let fresh = TestServer::start(ServerOptions::default()).await;
+    let mut c2 = fresh.client().await;
+    let imported = c2
+        .import_state(proto::ImportStateRequest { state: exported })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(imported.time, t);
+    let s2 = Session {
+        id: imported.session_id.clone(),
+        init: s.init.clone(),
+    };
+    assert_eq!(
+        two(&mut c2, &s2).await,
+        original,
+        "Export -> Import -> Step"
+    );
+    fresh.stop().await;
+}

@@ -136,25 +136,145 @@ fn a_restored_refined_scene_repeats_its_steps_bit_for_bit() {
     assert_eq!(*s.stats(), after);
 }
 
-/// A co-simulation session refuses a refined scene with a precise reason (refined scenes run
-/// under `validate` only so far).
+/// A refined scene as a co-simulation session: communication steps through splits and removals,
+/// the particle count of the fields and the limits following the live count, and Save → Step →
+/// Restore → Step, Export → Import → Step and an in-place restore of exported bytes all bit for
+/// bit (compared as the exported bytes, every level's particles, roles and marks).
 #[test]
-fn a_session_refuses_a_refined_scene() {
+fn a_refined_session_steps_saves_restores_and_exports_bit_for_bit() {
+    use sph_cosim::session::{SessionError, Simulation, StepStatus};
     let source = Scene::load_source(
         "vortex_advection",
         &["resolution.particles=20".into(), BOX.into()],
     )
     .unwrap();
-    match sph_cosim::session::Simulation::new(&source, &[], u64::MAX) {
-        Err(sph_cosim::session::SessionError::InvalidArgument(m)) => {
-            assert!(
-                m.contains("[[refinement]]") && m.contains("validate"),
-                "{m}"
-            )
-        }
-        Err(e) => panic!("wrong error: {e}"),
-        Ok(_) => panic!("a refined scene was accepted"),
+    let mut sim = Simulation::new(&source, &[], u64::MAX).unwrap();
+    assert!(
+        sim.passes().contains(&"refinement_step"),
+        "{:?}",
+        sim.passes()
+    );
+    let at_start = sim.fluid_particles();
+    let refined = |sim: &Simulation| sim.engine().refined().unwrap().clone();
+    let owners = |sim: &Simulation| -> usize {
+        let r = refined(sim);
+        (0..r.levels().len())
+            .map(|l| r.roles(l).iter().filter(|&&x| x == Role::Owner).count())
+            .sum()
+    };
+    let h = 0.05;
+    let never = || false;
+    let step = |sim: &mut Simulation| {
+        let t = sim.time();
+        let out = sim.step(t, h, &[], 1_000_000, &never).unwrap();
+        assert_eq!(out.status, StepStatus::Ok, "{}", out.message);
+    };
+    // On until fine particles left their band (the stream carries the fluid through the box).
+    while refined(&sim).stats().removals == 0 && sim.time() < 1.0 {
+        step(&mut sim);
     }
+    let stats = *refined(&sim).stats();
+    assert!(stats.splits > 0 && stats.removals > 0, "{stats:?}");
+    let fields = sim.fields(&[], 1).unwrap();
+    assert_eq!(fields.count, owners(&sim));
+    assert!(fields.x.iter().all(|x| x.is_finite()));
+    let picture = sim.render(320, None).unwrap();
+    assert_eq!(picture.rgb.len(), 3 * picture.width * picture.height);
+
+    let t1 = sim.time();
+    let state = sim.save(4).unwrap();
+    let exported = sim.export();
+    step(&mut sim);
+    step(&mut sim);
+    let after = sim.export();
+    assert_ne!(refined(&sim).stats(), &stats);
+
+    assert_eq!(sim.restore(&state).unwrap(), t1);
+    assert_eq!(sim.export(), exported);
+    step(&mut sim);
+    step(&mut sim);
+    assert_eq!(sim.export(), after, "Save -> Step -> Restore -> Step");
+
+    let mut imported = Simulation::import(&exported, u64::MAX).unwrap();
+    assert_eq!(imported.time(), t1);
+    step(&mut imported);
+    step(&mut imported);
+    assert_eq!(imported.export(), after, "Export -> Import -> Step");
+
+    assert_eq!(sim.restore_exported(&exported).unwrap(), t1);
+    step(&mut sim);
+    step(&mut sim);
+    assert_eq!(sim.export(), after, "Export -> restore in place -> Step");
+
+    // The limits count the particles the scene holds.
+    match Simulation::new(&source, &[], at_start as u64 - 1) {
+        Err(SessionError::ResourceExhausted(m)) => assert!(m.contains("limit"), "{m}"),
+        other => panic!("not refused: {:?}", other.map(|s| s.fluid_particles())),
+    }
+    match Simulation::import(&exported, at_start as u64 / 2) {
+        Err(SessionError::ResourceExhausted(_)) => {}
+        other => panic!("not refused: {:?}", other.map(|s| s.fluid_particles())),
+    }
+    // A uniform scene's state is not this scene's.
+    let uniform =
+        Scene::load_source("vortex_advection", &["resolution.particles=20".into()]).unwrap();
+    let other = Simulation::new(&uniform, &[], u64::MAX).unwrap().export();
+    assert!(sim.restore_exported(&other).is_err());
+    assert_eq!(sim.export(), after, "a refused restore changes nothing");
+}
+
+/// A refined fish driven through a session: the undulation input set on every level, the box
+/// following the fish, and a save and restore through the body's motion repeat the outputs bit
+/// for bit.
+#[test]
+fn a_refined_fish_session_takes_its_inputs_and_restores_bit_for_bit() {
+    use sph_cosim::session::Simulation;
+    let source = Scene::load_source(
+        "fish_control",
+        &[
+            "resolution.particles=14".into(),
+            "refinement=[{ body = \"fish\", ahead = 0.6, sides = 0.6, wake = 0.6 }]".into(),
+        ],
+    )
+    .unwrap();
+    let mut sim = Simulation::new(&source, &[], u64::MAX).unwrap();
+    let amplitude = sim
+        .variables()
+        .by_name("fish.amplitude")
+        .unwrap()
+        .value_reference;
+    let never = || false;
+    let t = sim.time();
+    sim.step(t, 0.05, &[(amplitude, 0.1)], 1_000_000, &never)
+        .unwrap();
+    let saved = sim.save(1).unwrap();
+    let run = |sim: &mut Simulation| {
+        let mut outs = Vec::new();
+        for _ in 0..2 {
+            let t = sim.time();
+            sim.step(t, 0.05, &[], 1_000_000, &never).unwrap();
+            outs.push(
+                sim.outputs()
+                    .into_iter()
+                    .map(|(vr, x)| (vr, x.to_bits()))
+                    .collect::<Vec<_>>(),
+            );
+        }
+        outs
+    };
+    let first = run(&mut sim);
+    let r = sim.engine().refined().unwrap();
+    let levels: Vec<_> = r
+        .levels()
+        .iter()
+        .map(|l| l.swimming(0).unwrap().inputs)
+        .collect();
+    assert!(
+        levels.windows(2).all(|w| w[0] == w[1]),
+        "every level takes the input: {levels:?}"
+    );
+    sim.restore(&saved).unwrap();
+    assert_eq!(run(&mut sim), first);
 }
 
 /// The refined cylinder (`cylinder_re100_unbounded`, three levels) at 8 per D at the body.

@@ -134,12 +134,25 @@ pub fn frame_size(view: &View, width: usize) -> (usize, usize) {
 
 /// The vorticity frame as RGB rows, top to bottom, of [`frame_size`]`(view, width)`.
 pub fn vorticity_rgb(solver: &Solver, omega: &[Real], view: &View, width: usize) -> Vec<u8> {
+    vorticity_rgb_levels(&[(solver, omega)], &|_| 0, view, width)
+}
+
+/// [`vorticity_rgb`] of a refined scene: `levels` holds each level's solver and the vorticity
+/// of its particles, the finest first; each pixel shows the level `level_at` names for its
+/// point (the finest level wanted there: its particles, companions included, cover it with a
+/// full support). The solids are drawn from the finest level.
+pub fn vorticity_rgb_levels(
+    levels: &[(&Solver, &[Real])],
+    level_at: &dyn Fn(Vector) -> usize,
+    view: &View,
+    width: usize,
+) -> Vec<u8> {
     let (w, h) = frame_size(view, width);
     let mut rgb = vec![255u8; 3 * w * h];
-    {
+    if !levels.is_empty() {
         let root = BitMapBackend::with_buffer(&mut rgb, (w as u32, h as u32)).into_drawing_area();
         fonts_ready();
-        draw_frame(&root, solver, omega, view);
+        draw_frame(&root, levels, level_at, view);
         let _ = root.present();
     }
     rgb
@@ -153,10 +166,11 @@ pub fn vorticity_png(solver: &Solver, omega: &[Real], view: &View, width: usize)
 
 fn draw_frame(
     root: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
-    solver: &Solver,
-    omega: &[Real],
+    levels: &[(&Solver, &[Real])],
+    level_at: &dyn Fn(Vector) -> usize,
     view: &View,
 ) {
+    let solver = levels[0].0;
     let (w, _) = root.dim_in_pixel();
     let (field, bar) = root.split_horizontally(w - COLOUR_BAR);
     let l = view.length;
@@ -182,17 +196,23 @@ fn draw_frame(
     // with no fluid near stay light grey.
     let (xs, ys) = chart.plotting_area().get_pixel_range();
     let (pw, ph) = ((xs.end - xs.start).max(1), (ys.end - ys.start).max(1));
-    let p = solver.particles();
-    let kernel = solver.kernel();
-    let box_ = solver.config().domain;
-    let grid = CellGrid::new(&p.pos, kernel.support());
-    let support2 = kernel.support() * kernel.support();
+    let grids: Vec<CellGrid> = levels
+        .iter()
+        .map(|(s, _)| CellGrid::new(&s.particles().pos, s.kernel().support()))
+        .collect();
     for row in 0..ph {
         for col in 0..pw {
             let x = Vector::new(
                 view.min.x + (col as Real + 0.5) / pw as Real * (view.max.x - view.min.x),
                 view.max.y - (row as Real + 0.5) / ph as Real * (view.max.y - view.min.y),
             );
+            let at = level_at(x).min(levels.len() - 1);
+            let (level, omega) = levels[at];
+            let grid = &grids[at];
+            let p = level.particles();
+            let kernel = level.kernel();
+            let box_ = level.config().domain;
+            let support2 = kernel.support() * kernel.support();
             let (mut num, mut den) = (0.0, 0.0);
             grid.for_near_periodic(&p.pos, x, &box_, kernel.support(), |i, d| {
                 let r2 = d.norm_squared();

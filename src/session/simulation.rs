@@ -9,14 +9,15 @@
 use std::collections::BTreeMap;
 use std::time::Instant;
 
+use super::engine::{Engine, EngineState};
 use super::snapshot::{self, ExportedState};
 use super::variables::{Binding, BodyQuantity, Causality, EngineOutput, Variable, VariableTable};
 use super::SessionError;
 use crate::math::{Real, Vector};
-use crate::report::picture::{default_window, frame_size, vorticity, vorticity_rgb, View};
+use crate::report::picture::{default_window, frame_size, vorticity, vorticity_rgb_levels, View};
 use crate::scene::{Scene, VariableTarget};
 use crate::solver::probes::{Probe, ProbeReading};
-use crate::solver::{Solver, SolverState, StepError};
+use crate::solver::{Solver, StepError};
 use crate::sph::diagnostics::FluidDiagnostics;
 use crate::sph::eos;
 
@@ -109,7 +110,7 @@ pub struct FieldArrays {
 
 #[derive(Debug, Clone)]
 struct SavedState {
-    solver: SolverState,
+    solver: EngineState,
     values: Vec<Real>,
 }
 
@@ -127,9 +128,9 @@ pub struct Simulation {
     /// Current value of every variable (outputs: refreshed after each step).
     values: Vec<Real>,
     gravity: Vector,
-    solver: Solver,
+    solver: Engine,
     /// The state at the start of the current communication step (buffers reused).
-    rollback: SolverState,
+    rollback: EngineState,
     /// The variable values at the start of the current communication step (buffer reused).
     rollback_values: Vec<Real>,
     saved: BTreeMap<u64, SavedState>,
@@ -141,6 +142,8 @@ pub struct Simulation {
     readings: Vec<ProbeReading>,
     /// Set when a step failed in a way that leaves the state unknown; every later step is refused.
     broken: Option<String>,
+    /// The most particles the scene may hold (a refined scene's count changes as it steps).
+    max_particles: u64,
 }
 
 impl Simulation {
@@ -179,23 +182,7 @@ impl Simulation {
         if !parameters.is_empty() {
             scene.validate()?;
         }
-        if !scene.refinement.is_empty() {
-            return Err(SessionError::InvalidArgument(format!(
-                "scene `{}` declares [[refinement]]: refined scenes run under `sph-cosim validate` \
-                 only so far, not in co-simulation sessions",
-                scene.name
-            )));
-        }
-        let particles = scene.particles();
-        if particles.len() as u64 > max_particles {
-            return Err(SessionError::ResourceExhausted(format!(
-                "scene `{}` has {} fluid particles, above this server's limit of {max_particles} per session",
-                scene.name,
-                particles.len()
-            )));
-        }
-        let solver = Solver::new(scene.solver_config(), particles)
-            .map_err(|e| SessionError::InvalidArgument(format!("scene: {e}")))?;
+        let solver = Engine::of_scene(&scene, max_particles)?;
         let variables = VariableTable::for_scene(&scene);
         let values = variables.all().iter().map(|v| v.start).collect();
         let gravity = Vector::new(scene.fluid.gravity[0], scene.fluid.gravity[1]);
@@ -204,7 +191,7 @@ impl Simulation {
             solver: solver.state(),
             values: Vec::new(),
         };
-        let probes = scene.probes(&solver);
+        let probes = scene.probes(solver.finest());
         let readings = vec![ProbeReading::default(); probes.len()];
         let mut sim = Self {
             source: source.to_string(),
@@ -221,6 +208,7 @@ impl Simulation {
             probes,
             readings,
             broken: None,
+            max_particles,
         };
         sim.apply_all();
         sim.refresh_outputs();
@@ -248,14 +236,15 @@ impl Simulation {
         self.solver.time()
     }
 
-    /// Fluid particles.
+    /// Fluid particles the scene holds now (a refined scene's on all levels: the count changes
+    /// as it steps).
     pub fn fluid_particles(&self) -> usize {
-        self.solver.particles().len()
+        self.solver.particle_count()
     }
 
-    /// Number of ghost particles of the scene's solids.
+    /// Number of ghost particles of the scene's solids (all levels).
     pub fn ghost_particles(&self) -> usize {
-        self.solver.boundary().map_or(0, |b| b.len())
+        self.solver.ghost_count()
     }
 
     /// The active solver passes, in order.
@@ -263,15 +252,20 @@ impl Simulation {
         self.solver.pipeline().pass_names()
     }
 
-    /// The solver, read-only (benchmarks, diagnostics).
+    /// The solver, read-only (benchmarks, diagnostics): a refined scene's finest level.
     pub fn solver(&self) -> &Solver {
+        self.solver.finest()
+    }
+
+    /// The engine, read-only: the solver or a refined scene's levels.
+    pub fn engine(&self) -> &Engine {
         &self.solver
     }
 
     /// A suggested communication step: about ten stable solver steps, rounded down to 1, 2 or 5
     /// times a power of ten.
     pub fn suggested_step(&self) -> Real {
-        let (dt, _) = self.solver.stable_dt();
+        let dt = self.solver.stable_dt();
         let target = 10.0 * dt;
         let decade = Real::powi(10.0, target.log10().floor() as i32);
         let mantissa = target / decade;
@@ -329,7 +323,7 @@ impl Simulation {
                 causality_name(c)
             )),
         })?;
-        let (stable, _) = self.solver.stable_dt();
+        let stable = self.solver.stable_dt();
         let estimate = (step_size / stable).ceil();
         if estimate > max_substeps as Real {
             return Err(SessionError::ResourceExhausted(format!(
@@ -346,7 +340,7 @@ impl Simulation {
         }
         self.apply_all();
         let mut substeps = 0u64;
-        let result = self.solver.advance_while(t_end, |_| {
+        let result = self.solver.advance_while(t_end, || {
             substeps += 1;
             !cancelled()
         });
@@ -356,6 +350,16 @@ impl Simulation {
                 return Err(SessionError::Cancelled(format!(
                     "step from t = {now:?} cancelled after {substeps} solver steps (caller gone or server \
                      shutting down); the session is back at t = {now:?}"
+                )));
+            }
+            Ok((_, true)) if self.fluid_particles() as u64 > self.max_particles => {
+                let held = self.fluid_particles();
+                self.roll_back("particle limit")?;
+                return Err(SessionError::ResourceExhausted(format!(
+                    "step from t = {now:?} by {step_size:e} undone: the refined scene grew to {held} \
+                     particles, above this server's limit of {} per session; the session is back at \
+                     t = {now:?}",
+                    self.max_particles
                 )));
             }
             Ok((_, true)) => {
@@ -529,9 +533,7 @@ impl Simulation {
     /// [`Self::restore`], bit for bit. Returns the time.
     pub fn put_back_held(&mut self, held: &HeldState) -> Result<Real, SessionError> {
         let saved = &held.0;
-        if saved.values.len() != self.values.len()
-            || saved.solver.particles.len() != self.fluid_particles()
-        {
+        if saved.values.len() != self.values.len() || !self.same_scene_shape(&saved.solver) {
             return Err(SessionError::FailedPrecondition(
                 "the held state belongs to another scene".to_string(),
             ));
@@ -550,7 +552,7 @@ impl Simulation {
     }
 
     /// The versioned bytes of this scene with the non-output `values` and the solver state.
-    fn encode_state(&self, values: &[Real], solver: SolverState) -> Vec<u8> {
+    fn encode_state(&self, values: &[Real], solver: EngineState) -> Vec<u8> {
         let values = self
             .variables
             .all()
@@ -582,10 +584,10 @@ impl Simulation {
                 "state: made from another scene text".to_string(),
             ));
         }
-        if state.solver.particles.len() != self.fluid_particles() {
+        if !self.same_scene_shape(&state.solver) {
             return Err(SessionError::FailedPrecondition(format!(
                 "state: holds {} particles but this simulation has {}",
-                state.solver.particles.len(),
+                state.solver.particle_count(),
                 self.fluid_particles()
             )));
         }
@@ -634,12 +636,12 @@ impl Simulation {
     /// The state of a solver run outside a session (`run --checkpoint`) as the same versioned bytes
     /// as [`Self::export`], with no variable values: the scene's own. [`Self::import`] and
     /// `ImportState` read it like any export.
-    pub fn export_run(source: &str, solver: &Solver) -> Vec<u8> {
+    pub fn export_run(source: &str, engine: EngineState) -> Vec<u8> {
         snapshot::encode(&ExportedState {
             producer: format!("{} {}", env!("CARGO_PKG_NAME"), env!("CARGO_PKG_VERSION")),
             scene: source.to_string(),
             values: Vec::new(),
-            solver: solver.state(),
+            solver: engine,
         })
     }
 
@@ -649,10 +651,22 @@ impl Simulation {
         &self.source
     }
 
-    /// The scene (parameters applied) and the solver, for a run that goes on outside the session
-    /// (`run --resume`). The solver holds the variables' effects (inputs applied).
-    pub fn into_scene_and_solver(self) -> (Scene, Solver) {
+    /// The scene (parameters applied) and the engine, for a run that goes on outside the session
+    /// (`run --resume`). The engine holds the variables' effects (inputs applied).
+    pub fn into_scene_and_engine(self) -> (Scene, Engine) {
         (self.scene, self.solver)
+    }
+
+    /// Whether `state` can be this simulation's: a uniform scene's holds its particle count (it
+    /// never changes), a refined scene's the same levels (their counts change as it steps).
+    fn same_scene_shape(&self, state: &EngineState) -> bool {
+        match (&self.solver, state) {
+            (Engine::Uniform(_), EngineState::Uniform(s)) => {
+                s.particles.len() == self.fluid_particles()
+            }
+            (Engine::Refined(r), EngineState::Refined(s)) => s.levels.len() == r.levels().len(),
+            _ => false,
+        }
     }
 
     /// A new simulation from bytes made by [`Self::export`]; it continues bit for bit.
@@ -672,11 +686,17 @@ impl Simulation {
             }
         }
         let mut sim = Self::new(&state.scene, &parameters, max_particles)?;
-        if state.solver.particles.len() != sim.fluid_particles() {
+        if !sim.same_scene_shape(&state.solver) {
             return Err(SessionError::InvalidArgument(format!(
                 "state: holds {} particles but its scene makes {}",
-                state.solver.particles.len(),
+                state.solver.particle_count(),
                 sim.fluid_particles()
+            )));
+        }
+        if state.solver.particle_count() as u64 > max_particles {
+            return Err(SessionError::ResourceExhausted(format!(
+                "state: holds {} particles, above this server's limit of {max_particles} per session",
+                state.solver.particle_count()
             )));
         }
         sim.check_writes(&inputs, |_| Ok(()))
@@ -704,7 +724,7 @@ impl Simulation {
             kinetic_energy: d.kinetic_energy,
             max_speed: d.max_speed,
             time_step: self.solver.last_dt(),
-            free_surface_particles: self.solver.stats().surface_particles,
+            free_surface_particles: self.solver.surface_particles(),
             guard: String::new(),
         }
     }
@@ -723,7 +743,7 @@ impl Simulation {
                 "render: width {width} is outside 200..=2048 pixels"
             )));
         }
-        let (centre, half, length) = default_window(&self.scene, &self.solver);
+        let (centre, half, length) = default_window(&self.scene, self.solver.finest());
         let (centre, half) = match window {
             None => (centre, half),
             Some((c, h)) => {
@@ -739,14 +759,13 @@ impl Simulation {
                 (c, h)
             }
         };
-        let omega = vorticity(&self.solver);
-        let view = View::around(
-            centre,
-            half,
+        let view = View {
+            min: centre - half,
+            max: centre + half,
             length,
-            &omega,
-            &format!("{}: vorticity", self.scene.name),
-        );
+            scale: 1.0,
+            title: format!("{}: vorticity", self.scene.name),
+        };
         let (w, h) = frame_size(&view, width as usize);
         if h > 4096 {
             return Err(SessionError::InvalidArgument(format!(
@@ -754,16 +773,62 @@ impl Simulation {
                 half.y / half.x
             )));
         }
+        let (view, rgb) = self.vorticity_frame(centre, half, width as usize, None);
         Ok(Picture {
             width: w,
             height: h,
-            rgb: vorticity_rgb(&self.solver, &omega, &view, width as usize),
+            rgb,
             scale: view.scale,
         })
     }
 
+    /// The vorticity frame of the window `half` either side of `centre`, `width` pixels across,
+    /// at colour scale `scale` (else the 99th percentile of |ω| over the fluid): the view and its
+    /// RGB rows ([`crate::report::picture`]). A refined scene's pixels each show the finest level
+    /// wanted at their point.
+    pub fn vorticity_frame(
+        &self,
+        centre: Vector,
+        half: Vector,
+        width: usize,
+        scale: Option<Real>,
+    ) -> (View, Vec<u8>) {
+        let (_, _, length) = default_window(&self.scene, self.solver.finest());
+        let levels = self.solver.levels();
+        let omegas: Vec<Vec<Real>> = levels.iter().map(|(s, _)| vorticity(s)).collect();
+        // The colour scale from the fluid each level represents (its owners).
+        let owned: Vec<Real> = levels
+            .iter()
+            .zip(&omegas)
+            .flat_map(|(&(_, owners), w)| w[..owners].iter().copied())
+            .collect();
+        let mut view = View::around(
+            centre,
+            half,
+            length,
+            &owned,
+            &format!("{}: vorticity", self.scene.name),
+        );
+        if let Some(s) = scale {
+            view.scale = s;
+        }
+        let layers: Vec<(&Solver, &[Real])> = levels
+            .iter()
+            .zip(&omegas)
+            .map(|(&(s, _), w)| (s, w.as_slice()))
+            .collect();
+        let rgb = vorticity_rgb_levels(
+            &layers,
+            &|x| self.solver.refined().map_or(0, |r| r.level_at(x)),
+            &view,
+            width,
+        );
+        (view, rgb)
+    }
+
     /// Particle fields by name (all of [`FIELD_NAMES`] when `names` is empty), in particle-id order,
-    /// every `stride`-th particle (0 means 1).
+    /// every `stride`-th particle (0 means 1). A refined scene sends every level's owners, the
+    /// finest level first (their count changes as the scene steps).
     pub fn fields(&self, names: &[String], stride: usize) -> Result<FieldArrays, SessionError> {
         if let Some(bad) = names.iter().find(|n| !FIELD_NAMES.contains(&n.as_str())) {
             return Err(SessionError::InvalidArgument(format!(
@@ -772,26 +837,43 @@ impl Simulation {
             )));
         }
         let want = |f: &str| names.is_empty() || names.iter().any(|n| n == f);
-        let p = self.solver.particles();
-        let mut order: Vec<usize> = (0..p.len()).collect();
-        order.sort_unstable_by_key(|&k| p.id[k]);
-        let picked: Vec<usize> = order.into_iter().step_by(stride.max(1)).collect();
+        // Each level's owners (a uniform scene's every particle): the fluid, each piece of it
+        // once; a refined level's ids carry the level in their top bits, so id order is level
+        // by level, the finest first.
+        let levels = self.solver.levels();
+        let mut order: Vec<(u32, usize, usize)> = levels
+            .iter()
+            .enumerate()
+            .flat_map(|(l, &(s, owners))| {
+                let ids = &s.particles().id;
+                (0..owners).map(move |k| (ids[k], l, k))
+            })
+            .collect();
+        order.sort_unstable_by_key(|&(id, l, _)| (l, id));
+        let picked: Vec<(usize, usize)> = order
+            .into_iter()
+            .step_by(stride.max(1))
+            .map(|(_, l, k)| (l, k))
+            .collect();
         let fluid = self.solver.config().fluid;
-        let collect = |on: bool, f: &dyn Fn(usize) -> Real| -> Vec<Real> {
+        let collect = |on: bool, f: &dyn Fn(&crate::sph::particles::ParticleSet, usize) -> Real| {
             if on {
-                picked.iter().map(|&k| f(k)).collect()
+                picked
+                    .iter()
+                    .map(|&(l, k)| f(levels[l].0.particles(), k))
+                    .collect()
             } else {
                 Vec::new()
             }
         };
         Ok(FieldArrays {
             count: picked.len(),
-            x: collect(want("x"), &|k| p.pos[k].x),
-            y: collect(want("y"), &|k| p.pos[k].y),
-            u: collect(want("u"), &|k| p.vel[k].x),
-            v: collect(want("v"), &|k| p.vel[k].y),
-            pressure: collect(want("pressure"), &|k| eos::pressure(&fluid, p.rho[k])),
-            density: collect(want("density"), &|k| p.rho[k]),
+            x: collect(want("x"), &|p, k| p.pos[k].x),
+            y: collect(want("y"), &|p, k| p.pos[k].y),
+            u: collect(want("u"), &|p, k| p.vel[k].x),
+            v: collect(want("v"), &|p, k| p.vel[k].y),
+            pressure: collect(want("pressure"), &|p, k| eos::pressure(&fluid, p.rho[k])),
+            density: collect(want("density"), &|p, k| p.rho[k]),
             kind: if want("kind") {
                 vec![0; picked.len()]
             } else {
@@ -833,29 +915,34 @@ impl Simulation {
         Ok(())
     }
 
-    /// Pushes every parameter and input value into the solver.
+    /// Pushes every parameter and input value into the solver (every level of a refined scene).
     fn apply_all(&mut self) {
         let mut force = Vector::zeros();
+        let values = &self.values;
+        let solver = &mut self.solver;
         for v in self.variables.all() {
-            let x = self.values[v.value_reference as usize];
+            let x = values[v.value_reference as usize];
             match v.binding {
-                Binding::Declared(VariableTarget::Viscosity) => self.solver.set_viscosity(x),
-                Binding::Declared(VariableTarget::SoundSpeed) => self.solver.set_sound_speed(x),
+                Binding::Declared(VariableTarget::Viscosity) => solver.set(|s| s.set_viscosity(x)),
+                Binding::Declared(VariableTarget::SoundSpeed) => {
+                    solver.set(|s| s.set_sound_speed(x))
+                }
                 Binding::Declared(VariableTarget::MaxDensityDeviation) => {
-                    self.solver.set_max_density_deviation(x)
+                    solver.set(|s| s.set_max_density_deviation(x))
                 }
                 Binding::Declared(VariableTarget::BodyForceX) => force.x = x,
                 Binding::Declared(VariableTarget::BodyForceY) => force.y = x,
                 Binding::BodyInput { solid, dof } => {
-                    self.solver.set_body_input(solid as usize, dof as usize, x)
+                    solver.set(|s| s.set_body_input(solid as usize, dof as usize, x))
                 }
                 Binding::Undulation { solid, input } => {
-                    self.solver.set_undulation_input(solid as usize, input, x)
+                    solver.set(|s| s.set_undulation_input(solid as usize, input, x))
                 }
                 Binding::Declared(_) | Binding::Output(_) => {}
             }
         }
-        self.solver.set_body_force(self.gravity + force);
+        let f = self.gravity + force;
+        solver.set(|s| s.set_body_force(f));
     }
 
     /// Puts back the state and the variable values of the start of the communication step (after
@@ -879,7 +966,8 @@ impl Simulation {
         let d = self.solver.diagnostics();
         let t = self.solver.time();
         for (probe, reading) in self.probes.iter().zip(&mut self.readings) {
-            *reading = probe.read(&self.solver);
+            let at = probe.point(self.solver.finest());
+            *reading = probe.read(self.solver.solver_at(at));
         }
         for v in self.variables.all() {
             if let Binding::Output(o) = v.binding {
@@ -891,6 +979,7 @@ impl Simulation {
                     EngineOutput::Body { solid, quantity } => {
                         let swimming = self.solver.swimming(solid as usize);
                         self.solver
+                            .finest()
                             .boundary()
                             .and_then(|b| b.solids.get(solid as usize))
                             .map_or(Real::NAN, |s| {
@@ -909,7 +998,7 @@ impl Simulation {
 
     /// The state and loads of solid k now (`None` past the last solid).
     pub fn body_report(&self, k: usize) -> Option<BodyReport> {
-        let b = self.solver.boundary()?;
+        let b = self.solver.finest().boundary()?;
         let s = b.solids.get(k)?;
         Some(BodyReport {
             name: s.body.name.clone(),
@@ -921,7 +1010,11 @@ impl Simulation {
 
     /// Every solid's state and loads, in scene order.
     pub fn body_reports(&self) -> Vec<BodyReport> {
-        let n = self.solver.boundary().map_or(0, |b| b.solids.len());
+        let n = self
+            .solver
+            .finest()
+            .boundary()
+            .map_or(0, |b| b.solids.len());
         (0..n).filter_map(|k| self.body_report(k)).collect()
     }
 }

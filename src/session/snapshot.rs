@@ -11,6 +11,8 @@
 //!   producer   string   crate name and version that wrote it (informative)
 //!   scene      string   the scene TOML the session was built from (overrides applied)
 //!   values     u32 count, then (u32 value reference, f64 value) for every parameter and input
+//!   levels     u32      (version 4) particle levels: 1 for a uniform scene; then per level,
+//!                       the finest first, the level's solver state:
 //!   time       f64      solver time (bits exact)
 //!   steps      u64      completed solver steps
 //!   reorder    u64      steps since the last cell reordering
@@ -22,23 +24,33 @@
 //!              (amplitude, frequency, wavelength, bias: start, from, slope, to, duration each),
 //!              the phase φ0, the recoil angle θ_d and the propulsion sums (cycle, time, thrust,
 //!              speed, power, efficiency, mean thrust, mean speed, mean power)
+//!   refinement (version 4, only with levels > 1) per level its particles' roles (n u8: 0 owner,
+//!              1 buffer, 2 overlapped, 3 outside) and split marks (n u8: 0 or 1) and its next
+//!              particle id (u32); then the counters splits, removals, fills, Shepard fills
+//!              (4 u64) and the volume constraint's target A0 (u8 0 or 1, then f64 if 1)
 //! checksum     u64      FNV-1a 64 of every byte before it
 //! ```
 //! A string is a u32 byte length and UTF-8 bytes. FNV-1a changes its state bijectively with every
 //! byte, so any single corrupted byte changes the checksum.
 
+use super::engine::EngineState;
 use crate::body::undulation::Ramp;
 use crate::body::{BodyLoads, BodyState, UndulationState};
 use crate::math::{Real, Vector};
 use crate::scene::validate::MAX_PARTICLES;
+use crate::solver::refined::{RefinedState, RefinementStats};
 use crate::solver::SolverState;
 use crate::solver::{DeformationState, Propulsion};
 use crate::sph::particles::ParticleSet;
+use crate::sph::refinement::Role;
 
 /// First bytes of every exported state.
 pub const MAGIC: &[u8; 8] = b"SPHCOSIM";
-/// The version this build writes. It also reads versions 1 (no solids) and 2 (no deforming solids).
-pub const FORMAT_VERSION: u32 = 3;
+/// The version this build writes. It also reads versions 1 (no solids), 2 (no deforming solids)
+/// and 3 (one level only).
+pub const FORMAT_VERSION: u32 = 4;
+/// The most particle levels a state may hold.
+const MAX_LEVELS: usize = 16;
 /// f64 values per deforming solid.
 const DEFORMATION_VALUES: usize = 31;
 const MAX_STRING: usize = 16 << 20;
@@ -52,8 +64,8 @@ pub struct ExportedState {
     pub scene: String,
     /// (value reference, value) of every parameter and input.
     pub values: Vec<(u32, Real)>,
-    /// The solver state.
-    pub solver: SolverState,
+    /// The solver state: a uniform scene's, or every level of a refined one.
+    pub solver: EngineState,
 }
 
 /// Why bytes are not an exported state.
@@ -98,36 +110,28 @@ fn put_vectors(out: &mut Vec<u8>, v: &[Vector]) {
     put_f64s(out, v.iter().flat_map(|p| [p.x, p.y]));
 }
 
-/// Encodes a state.
-pub fn encode(state: &ExportedState) -> Vec<u8> {
-    let p = &state.solver.particles;
+/// One level's solver state, in format order.
+fn put_level(payload: &mut Vec<u8>, solver: &SolverState) {
+    let p = &solver.particles;
     let n = p.pos.len();
-    let mut payload = Vec::with_capacity(state.scene.len() + 128 + n * 76);
-    put_str(&mut payload, &state.producer);
-    put_str(&mut payload, &state.scene);
-    payload.extend_from_slice(&(state.values.len() as u32).to_le_bytes());
-    for &(vr, x) in &state.values {
-        payload.extend_from_slice(&vr.to_le_bytes());
-        payload.extend_from_slice(&x.to_le_bytes());
-    }
-    payload.extend_from_slice(&state.solver.time.to_le_bytes());
-    payload.extend_from_slice(&state.solver.steps.to_le_bytes());
-    payload.extend_from_slice(&state.solver.since_reorder.to_le_bytes());
+    payload.reserve(n * 78 + 64);
+    payload.extend_from_slice(&solver.time.to_le_bytes());
+    payload.extend_from_slice(&solver.steps.to_le_bytes());
+    payload.extend_from_slice(&solver.since_reorder.to_le_bytes());
     payload.extend_from_slice(&(n as u64).to_le_bytes());
-    put_vectors(&mut payload, &p.pos);
-    put_vectors(&mut payload, &p.vel);
-    put_f64s(&mut payload, p.rho.iter().copied());
-    put_f64s(&mut payload, p.mass.iter().copied());
+    put_vectors(payload, &p.pos);
+    put_vectors(payload, &p.vel);
+    put_f64s(payload, p.rho.iter().copied());
+    put_f64s(payload, p.mass.iter().copied());
     for id in &p.id {
         payload.extend_from_slice(&id.to_le_bytes());
     }
-    put_vectors(&mut payload, &p.acc);
-    put_f64s(&mut payload, p.drho.iter().copied());
-    let solver = &state.solver;
+    put_vectors(payload, &p.acc);
+    put_f64s(payload, p.drho.iter().copied());
     payload.extend_from_slice(&(solver.bodies.len() as u32).to_le_bytes());
     for (b, l) in solver.bodies.iter().zip(&solver.loads) {
         put_f64s(
-            &mut payload,
+            payload,
             [
                 b.pos.x,
                 b.pos.y,
@@ -154,7 +158,51 @@ pub fn encode(state: &ExportedState) -> Vec<u8> {
     }
     payload.extend_from_slice(&(solver.deformations.len() as u32).to_le_bytes());
     for d in &solver.deformations {
-        put_f64s(&mut payload, deformation_values(d).into_iter());
+        put_f64s(payload, deformation_values(d).into_iter());
+    }
+}
+
+/// Encodes a state.
+pub fn encode(state: &ExportedState) -> Vec<u8> {
+    let n = state.solver.particle_count();
+    let mut payload = Vec::with_capacity(state.scene.len() + 128 + n * 78);
+    put_str(&mut payload, &state.producer);
+    put_str(&mut payload, &state.scene);
+    payload.extend_from_slice(&(state.values.len() as u32).to_le_bytes());
+    for &(vr, x) in &state.values {
+        payload.extend_from_slice(&vr.to_le_bytes());
+        payload.extend_from_slice(&x.to_le_bytes());
+    }
+    match &state.solver {
+        EngineState::Uniform(level) => {
+            payload.extend_from_slice(&1u32.to_le_bytes());
+            put_level(&mut payload, level);
+        }
+        EngineState::Refined(r) => {
+            payload.extend_from_slice(&(r.levels.len() as u32).to_le_bytes());
+            for level in &r.levels {
+                put_level(&mut payload, level);
+            }
+            for l in 0..r.levels.len() {
+                let roles = r.roles.get(l).map_or(&[][..], Vec::as_slice);
+                let split = r.split.get(l).map_or(&[][..], Vec::as_slice);
+                payload.extend(roles.iter().map(|&x| x as u8));
+                payload.extend(split.iter().map(|&x| x as u8));
+                let next = r.next_id.get(l).copied().unwrap_or(0);
+                payload.extend_from_slice(&next.to_le_bytes());
+            }
+            let st = &r.stats;
+            for c in [st.splits, st.removals, st.fills, st.shepard_fills] {
+                payload.extend_from_slice(&c.to_le_bytes());
+            }
+            match r.volume {
+                None => payload.push(0),
+                Some(a0) => {
+                    payload.push(1);
+                    payload.extend_from_slice(&a0.to_le_bytes());
+                }
+            }
+        }
     }
 
     let mut out = Vec::with_capacity(payload.len() + 28);
@@ -270,6 +318,82 @@ pub fn decode(bytes: &[u8]) -> Result<ExportedState, SnapshotError> {
     let values = (0..nv)
         .map(|_| Ok((r.u32("a value reference")?, r.f64("a value")?)))
         .collect::<Result<Vec<_>, SnapshotError>>()?;
+    let levels = if version >= 4 {
+        r.u32("the level count")? as usize
+    } else {
+        1
+    };
+    if !(1..=MAX_LEVELS).contains(&levels) {
+        return Err(SnapshotError::Corrupt(format!("{levels} particle levels")));
+    }
+    let mut states = Vec::with_capacity(levels);
+    for _ in 0..levels {
+        states.push(read_level(&mut r, version, body_end)?);
+    }
+    let solver = if levels == 1 {
+        EngineState::Uniform(states.remove(0))
+    } else {
+        let mut refined = RefinedState::default();
+        for level in &states {
+            let n = level.particles.len();
+            let roles = r
+                .take(n, "the particle roles")?
+                .iter()
+                .map(|&b| match b {
+                    0 => Ok(Role::Owner),
+                    1 => Ok(Role::Buffer),
+                    2 => Ok(Role::Overlapped),
+                    3 => Ok(Role::Outside),
+                    _ => Err(SnapshotError::Corrupt(format!("particle role {b}"))),
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            let split = r
+                .take(n, "the split marks")?
+                .iter()
+                .map(|&b| match b {
+                    0 => Ok(false),
+                    1 => Ok(true),
+                    _ => Err(SnapshotError::Corrupt(format!("split mark {b}"))),
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            refined.roles.push(roles);
+            refined.split.push(split);
+            refined.next_id.push(r.u32("a next particle id")?);
+        }
+        refined.stats = RefinementStats {
+            splits: r.u64("the split count")?,
+            removals: r.u64("the removal count")?,
+            fills: r.u64("the fill count")?,
+            shepard_fills: r.u64("the Shepard fill count")?,
+        };
+        refined.volume = match r.take(1, "the volume flag")?[0] {
+            0 => None,
+            1 => Some(r.f64("the volume target")?),
+            b => return Err(SnapshotError::Corrupt(format!("volume flag {b}"))),
+        };
+        refined.levels = states;
+        EngineState::Refined(refined)
+    };
+    if r.at != body_end {
+        return Err(SnapshotError::Corrupt(format!(
+            "{} bytes left over after the particles",
+            body_end - r.at
+        )));
+    }
+    Ok(ExportedState {
+        producer,
+        scene,
+        values,
+        solver,
+    })
+}
+
+/// One level's solver state, in format order (solids from version 2, deforming solids from 3).
+fn read_level(
+    r: &mut Reader<'_>,
+    version: u32,
+    body_end: usize,
+) -> Result<SolverState, SnapshotError> {
     let time = r.f64("the time")?;
     let steps = r.u64("the step count")?;
     let since_reorder = r.u64("the reorder counter")?;
@@ -333,25 +457,14 @@ pub fn decode(bytes: &[u8]) -> Result<ExportedState, SnapshotError> {
             deformations.push(deformation_from(&v));
         }
     }
-    if r.at != body_end {
-        return Err(SnapshotError::Corrupt(format!(
-            "{} bytes left over after the particles",
-            body_end - r.at
-        )));
-    }
-    Ok(ExportedState {
-        producer,
-        scene,
-        values,
-        solver: SolverState {
-            particles,
-            time,
-            steps,
-            since_reorder,
-            bodies,
-            loads,
-            deformations,
-        },
+    Ok(SolverState {
+        particles,
+        time,
+        steps,
+        since_reorder,
+        bodies,
+        loads,
+        deformations,
     })
 }
 
@@ -427,7 +540,7 @@ mod tests {
             producer: "test".into(),
             scene: "name = \"x\"".into(),
             values: vec![(4, 0.01), (6, -1.5)],
-            solver: SolverState {
+            solver: EngineState::Uniform(SolverState {
                 particles,
                 time: 0.1 + 0.2,
                 steps: 7,
@@ -461,18 +574,87 @@ mod tests {
                         ..Default::default()
                     },
                 }],
-            },
+            }),
         }
+    }
+
+    /// The sample's solver as the finest of two levels, with a coarser one, roles and marks.
+    fn refined_sample() -> ExportedState {
+        let mut s = sample();
+        let EngineState::Uniform(fine) = s.solver.clone() else {
+            unreachable!()
+        };
+        let mut coarse = fine.clone();
+        coarse.particles.pos.truncate(2);
+        coarse.particles.vel.truncate(2);
+        coarse.particles.rho.truncate(2);
+        coarse.particles.mass = vec![0.04; 2];
+        coarse.particles.id = vec![1 << 28, (1 << 28) | 1];
+        coarse.particles.acc.truncate(2);
+        coarse.particles.drho.truncate(2);
+        s.solver = EngineState::Refined(RefinedState {
+            levels: vec![fine, coarse],
+            roles: vec![
+                vec![Role::Owner, Role::Owner, Role::Buffer],
+                vec![Role::Owner, Role::Overlapped],
+            ],
+            split: vec![vec![false; 3], vec![true, false]],
+            next_id: vec![3, 2],
+            stats: RefinementStats {
+                splits: 1,
+                removals: 2,
+                fills: 30,
+                shepard_fills: 4,
+            },
+            volume: Some(0.75),
+        });
+        s
     }
 
     #[test]
     fn round_trip_is_exact() {
         let s = sample();
         assert_eq!(decode(&encode(&s)).unwrap(), s);
+        let r = refined_sample();
+        assert_eq!(decode(&encode(&r)).unwrap(), r);
+        let EngineState::Refined(mut st) = r.solver else {
+            unreachable!()
+        };
+        st.volume = None;
+        let r = ExportedState {
+            solver: EngineState::Refined(st),
+            ..sample()
+        };
+        assert_eq!(decode(&encode(&r)).unwrap(), r);
+    }
+
+    /// A version-3 state (one level, no level count) still reads, as a uniform scene's.
+    #[test]
+    fn version_3_reads_as_one_level() {
+        let s = sample();
+        let v4 = encode(&s);
+        let at = 8 + 4 + 8 + (4 + s.producer.len()) + (4 + s.scene.len()) + 4 + 12 * s.values.len();
+        assert_eq!(v4[at..at + 4], 1u32.to_le_bytes());
+        let mut payload = v4[20..at].to_vec();
+        payload.extend_from_slice(&v4[at + 4..v4.len() - 8]);
+        let mut v3 = Vec::new();
+        v3.extend_from_slice(MAGIC);
+        v3.extend_from_slice(&3u32.to_le_bytes());
+        v3.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        v3.extend_from_slice(&payload);
+        let sum = fnv1a64(&v3);
+        v3.extend_from_slice(&sum.to_le_bytes());
+        assert_eq!(decode(&v3).unwrap(), s);
     }
 
     #[test]
     fn every_single_byte_corruption_is_rejected() {
+        let refined = encode(&refined_sample());
+        for k in 0..refined.len() {
+            let mut b = refined.clone();
+            b[k] ^= 0x40;
+            assert!(decode(&b).is_err(), "byte {k} flipped was accepted");
+        }
         let bytes = encode(&sample());
         for k in 0..bytes.len() {
             let mut b = bytes.clone();

@@ -17,6 +17,7 @@
 use super::{MetricKind, Solver, SolverConfig, SolverError, StepError};
 use crate::body::SolidSetup;
 use crate::math::{Real, Vector};
+use crate::sph::diagnostics::{fluid_diagnostics, FluidDiagnostics};
 use crate::sph::kernel::WendlandC2;
 use crate::sph::neighbors::{Metric, NeighbourError};
 use crate::sph::particles::{ParticleSet, PermuteScratch};
@@ -127,13 +128,25 @@ pub struct RefinementStats {
 /// are whatever the levels held when it was saved.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RefinedState {
-    levels: Vec<super::SolverState>,
-    roles: Vec<Vec<Role>>,
-    split: Vec<Vec<bool>>,
-    next_id: Vec<u32>,
-    stats: RefinementStats,
+    /// Every level's solver state, level 0 the finest.
+    pub levels: Vec<super::SolverState>,
+    /// Every level's particle roles, index-aligned with its particles.
+    pub roles: Vec<Vec<Role>>,
+    /// Every level's split marks (a coarse particle already split into the finer level).
+    pub split: Vec<Vec<bool>>,
+    /// Every level's next particle id.
+    pub next_id: Vec<u32>,
+    /// The refinement's counters.
+    pub stats: RefinementStats,
     /// The volume constraint's target A0 when saved.
-    volume: Option<Real>,
+    pub volume: Option<Real>,
+}
+
+impl RefinedState {
+    /// Particles on all levels.
+    pub fn particle_count(&self) -> usize {
+        self.levels.iter().map(|s| s.particles.len()).sum()
+    }
 }
 
 /// A refinement region carried by a body's rigid motion: region `region` of the map is `local`
@@ -365,19 +378,94 @@ impl RefinedSolver {
 
     /// A copy of the state (all levels, their roles and marks).
     pub fn state(&self) -> RefinedState {
-        RefinedState {
-            levels: self.levels.iter().map(Solver::state).collect(),
-            roles: self.parts.iter().map(|p| p.roles.clone()).collect(),
-            split: self.parts.iter().map(|p| p.split.clone()).collect(),
-            next_id: self.parts.iter().map(|p| p.next_id).collect(),
-            stats: self.stats,
-            volume: self.volume,
+        let mut out = RefinedState::default();
+        self.save_into(&mut out);
+        out
+    }
+
+    /// Copies the state into `out`, reusing its buffers (no allocation once `out` has the size).
+    pub fn save_into(&self, out: &mut RefinedState) {
+        let n = self.levels.len();
+        out.levels.resize_with(n, Default::default);
+        out.roles.resize_with(n, Vec::new);
+        out.split.resize_with(n, Vec::new);
+        out.next_id.clear();
+        for l in 0..n {
+            self.levels[l].save_into(&mut out.levels[l]);
+            out.roles[l].clone_from(&self.parts[l].roles);
+            out.split[l].clone_from(&self.parts[l].split);
+            out.next_id.push(self.parts[l].next_id);
+        }
+        out.stats = self.stats;
+        out.volume = self.volume;
+    }
+
+    /// Particles on all levels (owners and companions: what the scene holds and steps).
+    pub fn particle_count(&self) -> usize {
+        self.levels.iter().map(|s| s.particles().len()).sum()
+    }
+
+    /// Max |u|, max |ρ/ρ0 − 1| and the kinetic energy ½ Σ m |u|² over every level's owners (each
+    /// piece of fluid counted once: the companions repeat the other levels' fluid).
+    pub fn diagnostics(&self) -> FluidDiagnostics {
+        let mut out = FluidDiagnostics::default();
+        for s in &self.levels {
+            let p = s.particles();
+            let k = s.owners;
+            let d = fluid_diagnostics(
+                s.config().fluid.rho0,
+                &p.vel[..k],
+                &p.rho[..k],
+                &p.mass[..k],
+            );
+            out.max_speed = out.max_speed.max(d.max_speed);
+            out.max_density_deviation = out.max_density_deviation.max(d.max_density_deviation);
+            out.kinetic_energy += d.kinetic_energy;
+        }
+        out
+    }
+
+    /// Applies a between-steps setting (an input or a tunable parameter: viscosity, sound speed,
+    /// body force, a solid's input, an undulation input) to every level alike.
+    pub fn set_on_every_level(&mut self, mut set: impl FnMut(&mut Solver)) {
+        for s in &mut self.levels {
+            set(s);
         }
     }
 
+    /// The passes the scene runs: the finest level's, with the refinement step, the companion
+    /// fills and the scene-wide volume constraint (the scene's pipeline, as tunable parameters
+    /// left it).
+    pub fn pipeline(&self) -> super::Pipeline {
+        let mut p = self.levels[0].pipeline().clone();
+        p.volume_constraint = self.volume.is_some();
+        p.refinement = Some(super::pipeline::RefinementPasses {
+            levels: self.levels.len(),
+            regions: self.map.regions().len(),
+            finest_dx: self.levels[0].config().fluid.dx,
+        });
+        p
+    }
+
+    /// The level whose particles represent the fluid at `x`: the finest level wanted there.
+    pub fn level_at(&self, x: Vector) -> usize {
+        self.map.wanted_level(x)
+    }
+
     /// Goes back to a saved state of this scene; the steps after it repeat those that followed
-    /// the save, bit for bit, splits and removals included.
+    /// the save, bit for bit, splits and removals included. A state that does not fit (another
+    /// scene's, or inconsistent arrays) is an error and changes nothing.
     pub fn restore(&mut self, state: &RefinedState) -> Result<(), SolverError> {
+        let before = self.state();
+        let result = self.put_back(state);
+        if result.is_err() {
+            // `before` is this scene's own state, so putting it back cannot fail.
+            let _ = self.put_back(&before);
+        }
+        result
+    }
+
+    fn put_back(&mut self, state: &RefinedState) -> Result<(), SolverError> {
         let n = self.levels.len();
         if state.levels.len() != n
             || state.roles.len() != n
@@ -529,19 +617,38 @@ impl RefinedSolver {
         t_end: Real,
         mut progress: impl FnMut(&RefinedSolver) + Send,
     ) -> Result<u64, StepError> {
+        self.advance_while(t_end, |r| {
+            progress(r);
+            true
+        })
+        .map(|(taken, _)| taken)
+    }
+
+    /// As [`Self::advance_to`], but `keep_going` is asked after every step and a `false` stops
+    /// the advance there (at a completed step). Returns the steps taken and whether `t_end` was
+    /// reached. The last step lands on `t_end` exactly.
+    pub fn advance_while(
+        &mut self,
+        t_end: Real,
+        mut keep_going: impl FnMut(&RefinedSolver) -> bool + Send,
+    ) -> Result<(u64, bool), StepError> {
         rayon::scope(|_| {
             let mut taken = 0;
             while self.time() < t_end {
                 let remaining = t_end - self.time();
                 let n = (remaining / self.stable_dt()).ceil().max(1.0);
                 self.step_dt(remaining / n)?;
-                taken += 1;
-                progress(self);
                 if n <= 1.0 {
-                    break;
+                    for s in &mut self.levels {
+                        s.time = t_end;
+                    }
+                }
+                taken += 1;
+                if !keep_going(self) && self.time() < t_end {
+                    return Ok((taken, false));
                 }
             }
-            Ok(taken)
+            Ok((taken, true))
         })
     }
 
