@@ -140,7 +140,9 @@ enum Command {
         baselines: std::path::PathBuf,
         /// Write the case's plot as PNG to FILE (cases with a plot: dam_break_cl, its wall pressure
         /// against the experiment, default dam_break_cl_pressure.png; fish_surface, the surface
-        /// elevation at the end, default fish_surface_surface.png).
+        /// elevation at the end, default fish_surface_surface.png; vortex_advection with
+        /// [[refinement]], the pressure error against the distance to the refinement interface,
+        /// default vortex_advection_pressure.png).
         #[arg(long, value_name = "FILE", conflicts_with_all = ["update_baselines", "check_baselines"])]
         plot: Option<std::path::PathBuf>,
     },

@@ -1076,6 +1076,8 @@ fn fmu_packs_the_description_the_library_and_the_scene() {
 fn a_refined_vortex_validates_and_explains_its_levels() {
     // At 20 per unit the fine band is 4Δx_0 + Δx_1 = 0.3 wide: it must fit the periodic box.
     let refine = "refinement=[{ min = [0.4, 0.4], max = [1.2, 0.6] }]";
+    let plots = scratch_dir("sph-refined-plot");
+    let png = plots.join("noise.png");
     let o = sph(&[
         "validate",
         "vortex_advection",
@@ -1086,10 +1088,19 @@ fn a_refined_vortex_validates_and_explains_its_levels() {
         "--set",
         "time.end=0.2",
         "--json",
+        "--plot",
+        png.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_str(stdout(&o).trim()).expect("valid JSON");
     let m = &v["metrics"];
+    // The pressure noise at the interface, measured and plotted.
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[1..4], b"PNG");
+    let near = m["interface_pressure_noise"].as_f64().unwrap();
+    let far = m["bulk_pressure_noise"].as_f64().unwrap();
+    assert!(near > 0.0 && far > 0.0, "{near} {far}");
+    let _ = std::fs::remove_dir_all(&plots);
     assert_eq!(m["refinement_levels"], 2.0);
     assert!(m["refinement_splits"].as_f64().unwrap() > 0.0);
     assert!(m["particles_all_levels"].as_f64().unwrap() > 0.0);

@@ -69,6 +69,59 @@ fn allocations_in_steps(scene: &str, warm: usize, counted: usize) -> usize {
     ALLOCATIONS.load(Ordering::SeqCst)
 }
 
+/// A refined scene (the vortex carried through a box, two levels) stepped through a session's
+/// communication steps after `warm` of them: the allocations during the `counted` steps whose
+/// particle counts stayed within the largest each level had held before (a count that outgrows
+/// its capacity may allocate; the test reports how many steps did), and those steps' number.
+fn refined_allocations(warm: usize, counted: usize) -> (usize, usize) {
+    use sph_cosim::session::Simulation;
+    let source = Scene::load_source(
+        "vortex_advection",
+        &[
+            "resolution.particles=20".into(),
+            "refinement=[{ min = [0.4, 0.4], max = [1.2, 0.6] }]".into(),
+        ],
+    )
+    .unwrap();
+    let mut sim = Simulation::new(&source, &[], u64::MAX).unwrap();
+    let never = || false;
+    let counts = |sim: &Simulation| -> Vec<usize> {
+        let r = sim.engine().refined().unwrap();
+        r.levels().iter().map(|l| l.particles().len()).collect()
+    };
+    let mut most = counts(&sim);
+    let h = 0.5 * sim.suggested_step();
+    let (mut allocations, mut steady) = (0, 0);
+    // On a pool worker throughout, so that no step enters the pool through its injector queue
+    // (which allocates a block every few dozen jobs).
+    rayon::scope(|_| {
+        for _ in 0..warm {
+            let t = sim.time();
+            sim.step(t, h, &[], 1000, &never).unwrap();
+            for (m, n) in most.iter_mut().zip(counts(&sim)) {
+                *m = (*m).max(n);
+            }
+        }
+        for _ in 0..counted {
+            let t = sim.time();
+            ALLOCATIONS.store(0, Ordering::SeqCst);
+            COUNTING.store(true, Ordering::SeqCst);
+            let out = sim.step(t, h, &[], 1000, &never);
+            COUNTING.store(false, Ordering::SeqCst);
+            out.unwrap();
+            let now = counts(&sim);
+            if now.iter().zip(&most).all(|(n, m)| n <= m) {
+                allocations += ALLOCATIONS.load(Ordering::SeqCst);
+                steady += 1;
+            }
+            for (m, n) in most.iter_mut().zip(now) {
+                *m = (*m).max(n);
+            }
+        }
+    });
+    (allocations, steady)
+}
+
 // One test function, so no other test allocates while counting.
 #[test]
 fn steady_state_steps_do_not_allocate() {
@@ -81,5 +134,11 @@ fn steady_state_steps_do_not_allocate() {
     assert_eq!(
         floating, 0,
         "floating_body: {floating} allocations in 45 steps"
+    );
+    let (refined, steady) = refined_allocations(40, 60);
+    assert!(steady > 30, "only {steady} of 60 steps kept their counts");
+    assert_eq!(
+        refined, 0,
+        "refined vortex_advection: {refined} allocations in {steady} steps within capacity"
     );
 }

@@ -44,7 +44,7 @@ pub enum MetricKind {
 
 impl MetricKind {
     /// The kind a metric gets when it first enters a baseline, from its name: errors, differences
-    /// from a reference, deviations and self-convergence changes are `error`; detected fractions
+    /// from a reference, deviations, noise and self-convergence changes are `error`; detected fractions
     /// are `score`; everything else (forces, speeds, counts, reference values) is a `band`.
     pub fn of(name: &str) -> Self {
         const ERROR: &[&str] = &[
@@ -54,6 +54,7 @@ impl MetricKind {
             "_change",
             "over_sqrt_gh",
             "flags_inside",
+            "_noise",
         ];
         if name.contains("detected_fraction") {
             MetricKind::Score
@@ -477,6 +478,14 @@ mod tests {
             MetricKind::Error
         );
         assert_eq!(MetricKind::of("max_density_deviation"), MetricKind::Error);
+        assert_eq!(
+            MetricKind::of("interface_pressure_noise"),
+            MetricKind::Error
+        );
+        assert_eq!(
+            MetricKind::of("interface_pressure_noise_ratio"),
+            MetricKind::Error
+        );
         assert_eq!(MetricKind::of("surface_flags_inside_t0"), MetricKind::Error);
         assert_eq!(
             MetricKind::of("surface_ring_detected_fraction_t0"),

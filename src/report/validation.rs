@@ -311,6 +311,7 @@ fn refined_case(
 ) -> Result<ValidationReport, ValidationError> {
     let mut refined = scene.refined_solver()?;
     let mut metrics = BTreeMap::new();
+    let mut plot = None;
     let level = match (name, scene.taylor_vortex()) {
         ("vortex_advection", Some(vortex)) => {
             let end = scene.time.end;
@@ -323,6 +324,12 @@ fn refined_case(
                 &mut metrics,
             )
             .map_err(ValidationError::Case)?;
+            plot = Some(vortex::interface_pressure(
+                scene,
+                &vortex,
+                &refined,
+                &mut metrics,
+            ));
             level
         }
         ("cylinder_re100" | "cylinder_re100_unbounded", _) => {
@@ -365,7 +372,7 @@ fn refined_case(
         &solver,
         metrics,
         BTreeMap::new(),
-        None,
+        plot,
         start,
     ))
 }

@@ -28,7 +28,9 @@ use crate::sph::neighbors::Metric;
 /// `peak_vorticity_measured_exact` and `core_circulation_measured_exact` are the same operators
 /// applied to the exact velocity at the particles' positions: what the measurement gives the exact
 /// flow, read at the same (measured) centre; the `_rel_error_measured` figures are the errors
-/// against them (the method's own share).
+/// against them (the method's own share). `pressure_noise` is the RMS of the pressure error
+/// p_i − p(x_i) (less its mean, the weakly compressible pressure's free constant) over the
+/// particles farther than 4 s from the exact centre, over ρ U²: the acoustic noise in the box.
 pub fn metrics(
     scene: &Scene,
     vortex: &TaylorVortex,
@@ -92,6 +94,24 @@ pub fn metrics(
         swirl += (u - vortex.stream).norm();
     }
     let shepard = |sum: Real| if w_sum > 0.0 { sum / w_sum } else { 0.0 };
+    // The pressure noise away from the vortex (beyond 4 s of its exact centre, where its own
+    // pressure is below 10⁻⁶ of its peak): the RMS of p_i − p(x_i) less its mean, over ρ U².
+    let (rho, fluid) = (scene.fluid.density, solver.config().fluid);
+    let away = 4.0 * vortex.core_radius_at(t);
+    let errors: Vec<Real> = p
+        .pos
+        .iter()
+        .zip(&p.rho)
+        .filter(|(x, _)| m.delta(**x, exact_center).norm() >= away)
+        .map(|(x, &r)| crate::sph::eos::pressure(&fluid, r) - vortex.state(*x, t, rho).1)
+        .collect();
+    let noise = if errors.is_empty() {
+        Real::NAN
+    } else {
+        let mean = errors.iter().sum::<Real>() / errors.len() as Real;
+        let var = errors.iter().map(|e| (e - mean).powi(2)).sum::<Real>() / errors.len() as Real;
+        var.sqrt() / (rho * scene.fluid.reference_velocity.powi(2))
+    };
     let (peak, peak_measured_exact) = (shepard(w_omega), shepard(w_exact));
     let peak_exact = vortex.peak_vorticity_at(t);
     let circulation_exact = vortex.core_circulation_at(t);
@@ -131,8 +151,142 @@ pub fn metrics(
             "max_density_deviation",
             solver.diagnostics().max_density_deviation,
         ),
+        ("pressure_noise", noise),
     ] {
         metrics.insert(k.into(), v);
     }
     Ok(())
+}
+
+/// The pressure noise at a refinement interface: every owner's pressure error
+/// e_i = p_i − p(x_i) − ē against the exact vortex's gauge pressure (p_i from the equation of
+/// state of the particle's level, spec §2; ē the volume-weighted mean of p_i − p(x_i) over all
+/// owners, the weakly compressible pressure's free constant), over ρ U² (U the scene's reference
+/// velocity), binned by the signed distance d = dist(x_i, R_0) to the finest level's region in
+/// coarse spacings Δx_1 (negative inside). Only owners farther than 4 s(t) from the vortex's exact
+/// centre are measured (its pressure there is below 10⁻⁶ of its peak), so that what is measured is
+/// the noise the levels and their interface make, not the vortex's own discretisation error. Writes
+/// `interface_pressure_noise` (the RMS of e over |d| < 2h_1, the coarse support either side of
+/// the interface), `bulk_pressure_noise` (over |d| > 4h_1) and their ratio
+/// `interface_pressure_noise_ratio`, and returns the plot: the RMS per bin against d.
+pub fn interface_pressure(
+    scene: &Scene,
+    vortex: &TaylorVortex,
+    refined: &crate::solver::refined::RefinedSolver,
+    metrics: &mut BTreeMap<String, Real>,
+) -> Vec<u8> {
+    let t = refined.time();
+    let rho = scene.fluid.density;
+    let scale = rho * scene.fluid.reference_velocity * scene.fluid.reference_velocity;
+    let dx1 = refined.levels()[1].config().fluid.dx;
+    let h1 = refined.levels()[1].config().fluid.h;
+    let centre = vortex.center_at(t);
+    let away = 4.0 * vortex.core_radius_at(t);
+    // (level, d / Δx_1, p_i − p(x_i), volume) of every owner away from the vortex.
+    let mut samples = Vec::new();
+    for (l, s) in refined.levels().iter().enumerate() {
+        let p = s.particles();
+        let fluid = s.config().fluid;
+        let roles = refined.roles(l);
+        for (i, role) in roles.iter().enumerate() {
+            if *role != crate::sph::refinement::Role::Owner {
+                continue;
+            }
+            let x = p.pos[i];
+            if vortex.metric.delta(x, centre).norm() < away {
+                continue;
+            }
+            let d = refined.map().distance_to_level(x, 0);
+            let exact = vortex.state(x, t, rho).1;
+            let e = crate::sph::eos::pressure(&fluid, p.rho[i]) - exact;
+            samples.push((l, d, e, p.mass[i] / p.rho[i]));
+        }
+    }
+    let (sum, volume) = samples
+        .iter()
+        .fold((0.0, 0.0), |(s, v), &(_, _, e, w)| (s + e * w, v + w));
+    let mean = sum / volume.max(Real::MIN_POSITIVE);
+    let rms = |keep: &dyn Fn(Real) -> bool| -> Real {
+        let (s, n) = samples.iter().filter(|&&(_, d, _, _)| keep(d)).fold(
+            (0.0, 0usize),
+            |(s, n), &(_, _, e, _)| {
+                let r = (e - mean) / scale;
+                (s + r * r, n + 1)
+            },
+        );
+        if n == 0 {
+            Real::NAN
+        } else {
+            (s / n as Real).sqrt()
+        }
+    };
+    let near = rms(&|d| d.abs() < 2.0 * h1);
+    let far = rms(&|d| d.abs() > 4.0 * h1);
+    metrics.insert("interface_pressure_noise".into(), near);
+    metrics.insert("bulk_pressure_noise".into(), far);
+    metrics.insert("interface_pressure_noise_ratio".into(), near / far);
+
+    // The RMS per bin of width Δx_1/2 over |d| ≤ 12 Δx_1, each level's owners apart.
+    let reach = 12.0;
+    let bins = (4.0 * reach) as usize;
+    let mut series = Vec::new();
+    for l in 0..refined.levels().len().min(2) {
+        let mut acc = vec![(0.0, 0usize); bins];
+        for &(sl, d, e, _) in &samples {
+            let u = d / dx1;
+            if sl != l || u.abs() >= reach {
+                continue;
+            }
+            let k = (((u + reach) * 2.0) as usize).min(bins - 1);
+            let r = (e - mean) / scale;
+            acc[k].0 += r * r;
+            acc[k].1 += 1;
+        }
+        let points = acc
+            .iter()
+            .enumerate()
+            .filter(|(_, (_, n))| *n > 0)
+            .map(|(k, &(s, n))| ((k as Real + 0.5) / 2.0 - reach, (s / n as Real).sqrt()))
+            .collect();
+        series.push(super::plots::Series {
+            label: format!(
+                "level {l} owners (dx = {:.4})",
+                refined.levels()[l].config().fluid.dx
+            ),
+            points,
+        });
+    }
+    let top = series
+        .iter()
+        .flat_map(|s| s.points.iter().map(|p| p.1))
+        .filter(|v| v.is_finite())
+        .fold(0.0, Real::max);
+    // The axis in units of a power of ten, so that its ticks read.
+    let decade = if top > 0.0 {
+        Real::powi(10.0, top.log10().floor() as i32)
+    } else {
+        1.0
+    };
+    for s in &mut series {
+        for p in &mut s.points {
+            p.1 /= decade;
+        }
+    }
+    let top = top / decade;
+    let panel = super::plots::Panel {
+        title: format!(
+            "{}: pressure error by distance to the refinement interface, t = {t:.2} (RMS per bin, beyond 4 s of the vortex)",
+            scene.name
+        ),
+        x_label: "signed distance to the fine region / dx_1 (negative inside)".into(),
+        y_label: format!("|p - p_exact - mean| / (rho U^2) / {decade:.0e}"),
+        series,
+    };
+    super::plots::linear_png(
+        &panel,
+        (-reach, reach),
+        (0.0, (1.15 * top).max(1e-12)),
+        760,
+        420,
+    )
 }

@@ -374,3 +374,23 @@ def test_a_token_in_plaintext_off_loopback_warns() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         Client("127.0.0.1:50051", token="t0ken").close()
+
+
+def test_a_refined_scene_steps_and_comes_back_bit_for_bit(client: Client) -> None:
+    """A scene with a refinement box: every level's owners as fields, and Save/Restore and
+    Export/Import through the particles that split and leave their levels."""
+    box = "refinement=[{ min = [0.4, 0.4], max = [1.2, 0.6] }]"
+    with client.init(scene="vortex_advection", overrides=["resolution.particles=20", box]) as s:
+        assert "refinement_step" in s.passes
+        for _ in range(3):
+            s.step(0.05)
+        f = s.fields(["x", "y", "pressure"])
+        assert len(f["x"]) > 0 and np.isfinite(f["pressure"]).all()
+        state = s.save()
+        exported = s.export_state()
+        first = [s.step(0.05).outputs for _ in range(2)]
+        s.restore(state)
+        assert [s.step(0.05).outputs for _ in range(2)] == first
+        with client.import_state(exported) as again:
+            assert [again.step(0.05).outputs for _ in range(2)] == first
+        assert s.render_png(320)[1:4] == b"PNG"
