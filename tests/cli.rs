@@ -1098,8 +1098,9 @@ fn a_refined_vortex_validates_and_explains_its_levels() {
     let bytes = std::fs::read(&png).unwrap();
     assert_eq!(&bytes[1..4], b"PNG");
     let near = m["interface_pressure_noise"].as_f64().unwrap();
-    let far = m["bulk_pressure_noise"].as_f64().unwrap();
-    assert!(near > 0.0 && far > 0.0, "{near} {far}");
+    assert!(near > 0.0 && near < 0.1, "{near}");
+    // At 10 per unit outside, no owner lies 4h_1 from this box: that figure is left out.
+    assert!(m.get("bulk_pressure_noise").is_none(), "{m}");
     let _ = std::fs::remove_dir_all(&plots);
     assert_eq!(m["refinement_levels"], 2.0);
     assert!(m["refinement_splits"].as_f64().unwrap() > 0.0);

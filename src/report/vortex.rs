@@ -163,7 +163,7 @@ pub fn metrics(
 /// state of the particle's level, spec §2; ē the volume-weighted mean of p_i − p(x_i) over all
 /// owners, the weakly compressible pressure's free constant), over ρ U² (U the scene's reference
 /// velocity), binned by the signed distance d = dist(x_i, R_0) to the finest level's region in
-/// coarse spacings Δx_1 (negative inside). Only owners farther than 4 s(t) from the vortex's exact
+/// coarse spacings Δx_1 (negative inside; a figure whose band holds no owner is left out). Only owners farther than 4 s(t) from the vortex's exact
 /// centre are measured (its pressure there is below 10⁻⁶ of its peak), so that what is measured is
 /// the noise the levels and their interface make, not the vortex's own discretisation error. Writes
 /// `interface_pressure_noise` (the RMS of e over |d| < 2h_1, the coarse support either side of
@@ -222,9 +222,16 @@ pub fn interface_pressure(
     };
     let near = rms(&|d| d.abs() < 2.0 * h1);
     let far = rms(&|d| d.abs() > 4.0 * h1);
-    metrics.insert("interface_pressure_noise".into(), near);
-    metrics.insert("bulk_pressure_noise".into(), far);
-    metrics.insert("interface_pressure_noise_ratio".into(), near / far);
+    // A band with no owners in it (a small domain at a coarse spacing) has no figure.
+    for (k, v) in [
+        ("interface_pressure_noise", near),
+        ("bulk_pressure_noise", far),
+        ("interface_pressure_noise_ratio", near / far),
+    ] {
+        if v.is_finite() {
+            metrics.insert(k.into(), v);
+        }
+    }
 
     // The RMS per bin of width Δx_1/2 over |d| ≤ 12 Δx_1, each level's owners apart.
     let reach = 12.0;
