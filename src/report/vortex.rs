@@ -282,7 +282,7 @@ pub fn interface_pressure(
     let top = top / decade;
     let panel = super::plots::Panel {
         title: format!(
-            "{}: pressure error by distance to the refinement interface, t = {t:.2} (RMS per bin, beyond 4 s of the vortex)",
+            "{}: pressure error by distance to the fine region, t = {t:.2} (RMS, beyond 4 s of the vortex)",
             scene.name
         ),
         x_label: "signed distance to the fine region / dx_1 (negative inside)".into(),
