@@ -926,10 +926,10 @@ fn run(
 
 /// `run` of a refined scene (`[[refinement]]`): `--explain` prints the passes and each level's
 /// particles; otherwise every level is stepped together to the end, with checkpoints as for a
-/// uniform run (`--resume` continues one), then a summary (time, each level's particles, wall
-/// time, the refinement's splits and removals, the largest density deviation over all levels).
-/// Frames and probes are not written for refined scenes yet: asked for, they are an error before
-/// the run.
+/// uniform run (`--resume` continues one), frames of every level's owners (`--vtk`) and probe
+/// series read on the finest level wanted at each probe (`--probes`), then a summary (time, each
+/// level's particles, wall time, the refinement's splits and removals, the largest density
+/// deviation over all levels).
 #[allow(clippy::too_many_arguments)]
 fn run_refined(
     start: &RunStart,
@@ -958,16 +958,30 @@ fn run_refined(
         }
         return Ok(());
     }
-    let unsupported = [(vtk.is_some(), "--vtk"), (probes_csv.is_some(), "--probes")];
-    if let Some((_, flag)) = unsupported.iter().find(|(asked, _)| *asked) {
+    if probes_csv.is_some() && scene.probe.is_empty() {
         bail!(
-            "{flag}: not written for refined scenes yet (scene `{}` declares [[refinement]]); \
-             run it without {flag}, or see `sph-cosim validate`",
+            "--probes: scene `{}` declares no [[probe]] (cases/README.md, \"Probes\")",
             scene.name
         );
     }
     let end = scene.time.end;
     let (t0, steps0) = (refined.time(), refined.steps());
+    let resumed = matches!(start, RunStart::Resume(_));
+    let mut series = match &vtk {
+        Some(v) => {
+            let mut series = if resumed {
+                VtkSeries::resume(v.dir, &scene.name, t0)?
+            } else {
+                VtkSeries::new(v.dir, &scene.name)?
+            };
+            series.write_frame_levels(&refined.levels_with_owners())?;
+            Some(series)
+        }
+        None => None,
+    };
+    let every = vtk.as_ref().map_or(u64::MAX, |v| v.every);
+    let mut recorder = ProbeRecorder::new(scene, &refined.levels()[0]);
+    let mut vtk_error = None;
     if let RunStart::Resume(file) = start {
         eprintln!(
             "resuming {} from {} at t = {t0} (step {steps0})",
@@ -988,7 +1002,9 @@ fn run_refined(
     let mut checkpoint_error = None;
     let mut last_checkpoint = Instant::now();
     let result = refined.advance_while(end, |r| {
-        progress.update(&r.levels()[0], end);
+        let finest = &r.levels()[0];
+        recorder.sample_levels(finest, &|x| &r.levels()[r.level_at(x)]);
+        progress.update(finest, end);
         if let Some(c) = &checkpoint {
             if last_checkpoint.elapsed() >= c.every && r.time() < end {
                 if let Err(e) = c.write(source, EngineState::Refined(r.state())) {
@@ -998,11 +1014,48 @@ fn run_refined(
                 last_checkpoint = Instant::now();
             }
         }
+        if let Some(series) = series.as_mut() {
+            if r.steps() % every == 0 || r.time() >= end {
+                if let Err(e) = series.write_frame_levels(&r.levels_with_owners()) {
+                    vtk_error = Some(e);
+                    return false;
+                }
+            }
+        }
         true
     });
     progress.finish();
     if let Some(e) = checkpoint_error {
         return Err(e.context("--checkpoint"));
+    }
+    if let Some(e) = vtk_error {
+        return Err(e).context("--vtk: writing a frame");
+    }
+    if let Some(series) = &series {
+        eprintln!(
+            "vtk: {} frames written (every level's owners, a `level` array beside the fields); open {} in ParaView",
+            series.frames(),
+            series.collection_path().display()
+        );
+    }
+    if let Some(path) = probes_csv {
+        let mut csv = Vec::new();
+        recorder
+            .write_csv(&mut csv)
+            .with_context(|| format!("writing {}", path.display()))?;
+        let mut csv = String::from_utf8_lossy(&csv).into_owned();
+        if resumed {
+            if let Ok(before) = std::fs::read_to_string(path) {
+                csv = sph_cosim::report::probes::continue_csv(&before, &csv, t0);
+            }
+        }
+        std::fs::write(path, csv).with_context(|| format!("writing {}", path.display()))?;
+        eprintln!(
+            "probes: {} samples of {} probes written to {} (each read on the finest level wanted at it)",
+            recorder.samples(),
+            scene.probe.len(),
+            path.display()
+        );
     }
     if let Some(c) = &checkpoint {
         // The end, or the last good state before a guard stopped the run.

@@ -1143,7 +1143,7 @@ fn a_refined_vortex_validates_and_explains_its_levels() {
     ]));
     assert!(!plain.contains("refinement_step"), "{plain}");
 
-    // `run` steps every level and sums up; frames are not written for refined scenes yet.
+    // `run` steps every level and sums up.
     let o = sph(&[
         "run",
         "vortex_advection",
@@ -1160,6 +1160,8 @@ fn a_refined_vortex_validates_and_explains_its_levels() {
         text.contains("summary of vortex_advection") && text.contains("splits"),
         "{text}"
     );
+    // Frames of every level's owners, with a `level` array.
+    let frames = scratch_dir("sph-refined-frames");
     let o = sph(&[
         "run",
         "vortex_advection",
@@ -1167,11 +1169,53 @@ fn a_refined_vortex_validates_and_explains_its_levels() {
         "20",
         "--set",
         refine,
+        "--until",
+        "0.02",
         "--vtk",
-        "frames",
+        frames.to_str().unwrap(),
+        "--every",
+        "5",
     ]);
-    assert!(!o.status.success());
-    assert!(stderr(&o).contains("--vtk"), "{}", stderr(&o));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(frames.join("vortex_advection.pvd").is_file());
+    let first = std::fs::read_to_string(frames.join("vortex_advection_00000.vtp")).unwrap();
+    assert!(first.contains("Name=\"level\""), "no level array");
+    let _ = std::fs::remove_dir_all(&frames);
+
+    // Probe series, each read on the level wanted at its point (inside the box: the fine one;
+    // outside: the coarse one).
+    let dir = scratch_dir("sph-refined-probes");
+    let csv = dir.join("probes.csv");
+    let o = sph(&[
+        "run",
+        "vortex_advection",
+        "--resolution",
+        "20",
+        "--set",
+        refine,
+        "--set",
+        r#"probe=[{ name = "core", point = [0.5, 0.5] }, { name = "far", point = [1.6, 0.2] }]"#,
+        "--until",
+        "0.05",
+        "--probes",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    assert!(header.contains(&"core.velocity_y") && header.contains(&"far.pressure"));
+    let last: Vec<f64> = text
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    // The vortex swirls at its core's edge; the probe at its centre reads the stream.
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    assert!((last[col("core.velocity_x")] - 1.0).abs() < 0.1, "{text}");
+    assert!(last[col("far.velocity_x")].is_finite());
+    let _ = std::fs::remove_dir_all(&dir);
 
     // A checkpoint of a refined run resumes (every level, roles and counters: the bit-exact
     // continuation is the sessions' test); it ends near a run straight through (whose steps

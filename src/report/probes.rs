@@ -6,7 +6,7 @@ use std::io::Write;
 
 use serde::Serialize;
 
-use crate::math::Real;
+use crate::math::{Real, Vector};
 use crate::scene::Scene;
 use crate::solver::probes::Probe;
 use crate::solver::Solver;
@@ -78,6 +78,14 @@ impl ProbeRecorder {
     /// Records every probe if the solver has reached the next sample time. A solver whose time
     /// is behind the last sample (another run of the same case) is not recorded.
     pub fn sample(&mut self, solver: &Solver) {
+        self.sample_levels(solver, &|_| solver);
+    }
+
+    /// [`Self::sample`] of a refined scene: each probe placed by the finest level's solver
+    /// `finest` (a carried probe follows its body there) and read on the solver `at` gives for
+    /// its point (the finest level wanted there).
+    pub fn sample_levels<'a>(&mut self, finest: &'a Solver, at: &dyn Fn(Vector) -> &'a Solver) {
+        let solver = finest;
         let t = solver.time();
         if self.probes.is_empty() || t < self.next * (1.0 - 1e-12) {
             return;
@@ -88,7 +96,7 @@ impl ProbeRecorder {
             }
         }
         for (probe, s) in self.probes.iter().zip(&mut self.series) {
-            let r = probe.read(solver);
+            let r = probe.read(at(probe.point(solver)));
             s.time.push(t);
             s.x.push(r.point.x);
             s.y.push(r.point.y);

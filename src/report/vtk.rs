@@ -140,12 +140,25 @@ impl VtkSeries {
     /// Writes the solver's state now as the next frame, then the collection (so that what was
     /// written stays readable when a run stops early).
     pub fn write_frame(&mut self, solver: &Solver) -> Result<PathBuf, VtkError> {
+        self.write_frame_levels(&[(solver, solver.particles().len())])
+    }
+
+    /// [`Self::write_frame`] of a refined scene: every level's owners ([`frame_levels`]).
+    pub fn write_frame_levels(&mut self, levels: &[(&Solver, usize)]) -> Result<PathBuf, VtkError> {
+        let Some(&(solver, _)) = levels.first() else {
+            return Err(VtkError::Vtk {
+                path: self.dir.clone(),
+                message: "a frame of no level".into(),
+            });
+        };
         let name = format!("{}_{:05}.vtp", self.stem, self.frames.len());
         let path = self.dir.join(&name);
-        frame(solver).export(&path).map_err(|e| VtkError::Vtk {
-            path: path.clone(),
-            message: e.to_string(),
-        })?;
+        frame_levels(levels)
+            .export(&path)
+            .map_err(|e| VtkError::Vtk {
+                path: path.clone(),
+                message: e.to_string(),
+            })?;
         self.frames.push((solver.time(), name));
         self.write_collection()?;
         Ok(path)
@@ -204,16 +217,34 @@ impl VtkSeries {
 /// The solver's state as one PolyData: the fluid particles (vertices, id order) and the solids'
 /// outlines (lines), with the fields of the module's doc.
 pub fn frame(solver: &Solver) -> Vtk {
-    let p = solver.particles();
-    let fluid = solver.config().fluid;
-    let omega = vorticity(solver);
-    let mut order: Vec<usize> = (0..p.len()).collect();
-    order.sort_unstable_by_key(|&k| p.id[k]);
+    frame_levels(&[(solver, solver.particles().len())])
+}
+
+/// A refined scene's state as one PolyData: each level's solver with its owner count (owners
+/// first in its particles), the finest first; every level's owners as vertices (level by level,
+/// id order within a level; each level's vorticity its own operator's), the solids' outlines
+/// from the finest level, and with more than one level a `level` array (0 the finest, −1 on the
+/// outlines). One level is [`frame`].
+pub fn frame_levels(levels: &[(&Solver, usize)]) -> Vtk {
+    let Some(&(solver, _)) = levels.first() else {
+        return frame_levels_empty();
+    };
+    // (level, index) of every owner, level by level, in id order.
+    let mut order: Vec<(usize, usize)> = Vec::new();
+    let mut omegas = Vec::with_capacity(levels.len());
+    for (l, &(s, owners)) in levels.iter().enumerate() {
+        let p = s.particles();
+        let mut ks: Vec<usize> = (0..owners.min(p.len())).collect();
+        ks.sort_unstable_by_key(|&k| p.id[k]);
+        order.extend(ks.into_iter().map(|k| (l, k)));
+        omegas.push(vorticity(s));
+    }
     let lines: Vec<Vec<_>> = solver.boundary().map_or(Vec::new(), |b| {
         (0..b.solids.len()).flat_map(|k| b.outline(k)).collect()
     });
     let outline_points: usize = lines.iter().map(Vec::len).sum();
     let n = order.len() + outline_points;
+    let mut level = Vec::with_capacity(n);
 
     let mut points = Vec::with_capacity(3 * n);
     let mut velocity = Vec::with_capacity(3 * n);
@@ -223,14 +254,17 @@ pub fn frame(solver: &Solver) -> Vtk {
         Vec::with_capacity(n),
     );
     let (mut kind, mut id) = (Vec::with_capacity(n), Vec::with_capacity(n));
-    for &k in &order {
+    for &(l, k) in &order {
+        let s = levels[l].0;
+        let (p, fluid) = (s.particles(), s.config().fluid);
         points.extend([p.pos[k].x, p.pos[k].y, 0.0]);
         velocity.extend([p.vel[k].x, p.vel[k].y, 0.0]);
         pressure.push(eos::pressure(&fluid, p.rho[k]));
         density.push(p.rho[k]);
-        vort.push(omega[k]);
+        vort.push(omegas[l][k]);
         kind.push(KIND_FLUID);
         id.push(p.id[k] as i64);
+        level.push(l as i32);
     }
     let (mut connectivity, mut offsets) = (Vec::new(), Vec::new());
     for line in &lines {
@@ -245,6 +279,7 @@ pub fn frame(solver: &Solver) -> Vtk {
             vort.push(Real::NAN);
             kind.push(code);
             id.push(-1);
+            level.push(-1);
         }
         offsets.push(connectivity.len() as u64);
     }
@@ -253,6 +288,17 @@ pub fn frame(solver: &Solver) -> Vtk {
         offsets: (1..=order.len() as u64).collect(),
     };
     let scalar = |name: &str, data: IOBuffer| Attribute::scalars(name, 1).with_data(data);
+    let mut point = vec![
+        Attribute::vectors("velocity").with_data(IOBuffer::F64(velocity)),
+        scalar("pressure", IOBuffer::F64(pressure)),
+        scalar("density", IOBuffer::F64(density)),
+        scalar("vorticity", IOBuffer::F64(vort)),
+        scalar("kind", IOBuffer::I32(kind)),
+        scalar("id", IOBuffer::I64(id)),
+    ];
+    if levels.len() > 1 {
+        point.push(scalar("level", IOBuffer::I32(level)));
+    }
     Vtk {
         version: Version::Auto,
         title: format!("sph-cosim t = {:e}", solver.time()),
@@ -268,16 +314,27 @@ pub fn frame(solver: &Solver) -> Vtk {
             polys: None,
             strips: None,
             data: Attributes {
-                point: vec![
-                    Attribute::vectors("velocity").with_data(IOBuffer::F64(velocity)),
-                    scalar("pressure", IOBuffer::F64(pressure)),
-                    scalar("density", IOBuffer::F64(density)),
-                    scalar("vorticity", IOBuffer::F64(vort)),
-                    scalar("kind", IOBuffer::I32(kind)),
-                    scalar("id", IOBuffer::I64(id)),
-                ],
+                point,
                 cell: Vec::new(),
             },
+        }),
+    }
+}
+
+/// An empty PolyData (a frame of no level).
+fn frame_levels_empty() -> Vtk {
+    Vtk {
+        version: Version::Auto,
+        title: "sph-cosim".into(),
+        byte_order: ByteOrder::LittleEndian,
+        file_path: None,
+        data: DataSet::inline(PolyDataPiece {
+            points: IOBuffer::F64(Vec::new()),
+            verts: None,
+            lines: None,
+            polys: None,
+            strips: None,
+            data: Attributes::new(),
         }),
     }
 }

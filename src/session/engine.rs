@@ -12,7 +12,6 @@ use crate::scene::Scene;
 use crate::solver::refined::{RefinedSolver, RefinedState};
 use crate::solver::{Boundary, Pipeline, Solver, SolverConfig, SolverState, StepError, Swimming};
 use crate::sph::diagnostics::FluidDiagnostics;
-use crate::sph::refinement::Role;
 
 /// A scene's solver: uniform or refined.
 #[derive(Debug, Clone)]
@@ -260,15 +259,7 @@ impl Engine {
     pub fn levels(&self) -> Vec<(&Solver, usize)> {
         match self {
             Self::Uniform(s) => vec![(s.as_ref(), s.particles().len())],
-            Self::Refined(r) => r
-                .levels()
-                .iter()
-                .enumerate()
-                .map(|(l, s)| {
-                    let owners = r.roles(l).iter().take_while(|&&x| x == Role::Owner).count();
-                    (s, owners)
-                })
-                .collect(),
+            Self::Refined(r) => r.levels_with_owners(),
         }
     }
 }

@@ -433,6 +433,12 @@ impl RefinedSolver {
         }
     }
 
+    /// Every level's solver with the number of its particles that are owners (they come first;
+    /// the rest are companions), the finest first.
+    pub fn levels_with_owners(&self) -> Vec<(&Solver, usize)> {
+        self.levels.iter().map(|s| (s, s.owners)).collect()
+    }
+
     /// The passes the scene runs: the finest level's, with the refinement step, the companion
     /// fills and the scene-wide volume constraint (the scene's pipeline, as tunable parameters
     /// left it).
