@@ -834,25 +834,7 @@ fn run(
         );
     }
     if let Some(path) = probes_csv {
-        // What was recorded is written even when the run stopped early; a resumed run continues
-        // the file's rows from before its time.
-        let mut csv = Vec::new();
-        recorder
-            .write_csv(&mut csv)
-            .with_context(|| format!("writing {}", path.display()))?;
-        let mut csv = String::from_utf8_lossy(&csv).into_owned();
-        if resumed {
-            if let Ok(before) = std::fs::read_to_string(path) {
-                csv = sph_cosim::report::probes::continue_csv(&before, &csv, t0);
-            }
-        }
-        std::fs::write(path, csv).with_context(|| format!("writing {}", path.display()))?;
-        eprintln!(
-            "probes: {} samples of {} probes written to {}",
-            recorder.samples(),
-            scene.probe.len(),
-            path.display()
-        );
+        write_probes(&recorder, path, resumed, t0, "")?;
     }
     let wall = started.elapsed().as_secs_f64();
     let d = solver.diagnostics();
@@ -922,6 +904,35 @@ fn run(
         );
     }
     result.map(|_| ()).map_err(anyhow::Error::from)
+}
+
+/// `run --probes FILE`: the recorded series as CSV. What was recorded is written even when the
+/// run stopped early; a resumed run (from `t0`) continues the file's rows from before its time.
+fn write_probes(
+    recorder: &ProbeRecorder,
+    path: &std::path::Path,
+    resumed: bool,
+    t0: f64,
+    note: &str,
+) -> Result<()> {
+    let mut csv = Vec::new();
+    recorder
+        .write_csv(&mut csv)
+        .with_context(|| format!("writing {}", path.display()))?;
+    let mut csv = String::from_utf8_lossy(&csv).into_owned();
+    if resumed {
+        if let Ok(before) = std::fs::read_to_string(path) {
+            csv = sph_cosim::report::probes::continue_csv(&before, &csv, t0);
+        }
+    }
+    std::fs::write(path, csv).with_context(|| format!("writing {}", path.display()))?;
+    eprintln!(
+        "probes: {} samples of {} probes written to {}{note}",
+        recorder.samples(),
+        recorder.probes(),
+        path.display()
+    );
+    Ok(())
 }
 
 /// `run` of a refined scene (`[[refinement]]`): `--explain` prints the passes and each level's
@@ -1039,23 +1050,13 @@ fn run_refined(
         );
     }
     if let Some(path) = probes_csv {
-        let mut csv = Vec::new();
-        recorder
-            .write_csv(&mut csv)
-            .with_context(|| format!("writing {}", path.display()))?;
-        let mut csv = String::from_utf8_lossy(&csv).into_owned();
-        if resumed {
-            if let Ok(before) = std::fs::read_to_string(path) {
-                csv = sph_cosim::report::probes::continue_csv(&before, &csv, t0);
-            }
-        }
-        std::fs::write(path, csv).with_context(|| format!("writing {}", path.display()))?;
-        eprintln!(
-            "probes: {} samples of {} probes written to {} (each read on the finest level wanted at it)",
-            recorder.samples(),
-            scene.probe.len(),
-            path.display()
-        );
+        write_probes(
+            &recorder,
+            path,
+            resumed,
+            t0,
+            " (each read on the finest level wanted at it)",
+        )?;
     }
     if let Some(c) = &checkpoint {
         // The end, or the last good state before a guard stopped the run.

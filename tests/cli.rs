@@ -1143,17 +1143,21 @@ fn a_refined_vortex_validates_and_explains_its_levels() {
     ]));
     assert!(!plain.contains("refinement_step"), "{plain}");
 
+    // A refined run of this scene with more arguments.
+    let refined_run = |extra: &[&str]| {
+        let mut args = vec![
+            "run",
+            "vortex_advection",
+            "--resolution",
+            "20",
+            "--set",
+            refine,
+        ];
+        args.extend_from_slice(extra);
+        sph(&args)
+    };
     // `run` steps every level and sums up.
-    let o = sph(&[
-        "run",
-        "vortex_advection",
-        "--resolution",
-        "20",
-        "--set",
-        refine,
-        "--until",
-        "0.05",
-    ]);
+    let o = refined_run(&["--until", "0.05"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let text = stdout(&o);
     assert!(
@@ -1162,13 +1166,7 @@ fn a_refined_vortex_validates_and_explains_its_levels() {
     );
     // Frames of every level's owners, with a `level` array.
     let frames = scratch_dir("sph-refined-frames");
-    let o = sph(&[
-        "run",
-        "vortex_advection",
-        "--resolution",
-        "20",
-        "--set",
-        refine,
+    let o = refined_run(&[
         "--until",
         "0.02",
         "--vtk",
@@ -1186,13 +1184,7 @@ fn a_refined_vortex_validates_and_explains_its_levels() {
     // outside: the coarse one).
     let dir = scratch_dir("sph-refined-probes");
     let csv = dir.join("probes.csv");
-    let o = sph(&[
-        "run",
-        "vortex_advection",
-        "--resolution",
-        "20",
-        "--set",
-        refine,
+    let o = refined_run(&[
         "--set",
         r#"probe=[{ name = "core", point = [0.5, 0.5] }, { name = "far", point = [1.6, 0.2] }]"#,
         "--until",
@@ -1223,32 +1215,12 @@ fn a_refined_vortex_validates_and_explains_its_levels() {
     let dir = scratch_dir("sph-refined-checkpoint");
     let file = dir.join("vortex.state");
     let f = file.to_str().unwrap();
-    let o = sph(&[
-        "run",
-        "vortex_advection",
-        "--resolution",
-        "20",
-        "--set",
-        refine,
-        "--until",
-        "0.05",
-        "--checkpoint",
-        f,
-    ]);
+    let o = refined_run(&["--until", "0.05", "--checkpoint", f]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(file.is_file());
     let resumed = sph(&["run", "--resume", f, "--until", "0.1"]);
     assert!(resumed.status.success(), "{}", stderr(&resumed));
-    let straight = sph(&[
-        "run",
-        "vortex_advection",
-        "--resolution",
-        "20",
-        "--set",
-        refine,
-        "--until",
-        "0.1",
-    ]);
+    let straight = refined_run(&["--until", "0.1"]);
     let deviation = |o: &std::process::Output| -> f64 {
         let text = stdout(o);
         let line = text

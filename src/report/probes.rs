@@ -70,6 +70,11 @@ impl ProbeRecorder {
         self.series.first().map_or(0, |s| s.time.len())
     }
 
+    /// The number of probes.
+    pub fn probes(&self) -> usize {
+        self.probes.len()
+    }
+
     /// Whether the scene has probes.
     pub fn is_empty(&self) -> bool {
         self.probes.is_empty()
