@@ -177,6 +177,10 @@ fn a_refined_session_steps_saves_restores_and_exports_bit_for_bit() {
     assert!(stats.splits > 0 && stats.removals > 0, "{stats:?}");
     let fields = sim.fields(&[], 1).unwrap();
     assert_eq!(fields.count, owners(&sim));
+    // Every level's owners, the finest first.
+    assert!(fields.level.windows(2).all(|w| w[0] <= w[1]));
+    assert_eq!(fields.level.first(), Some(&0));
+    assert_eq!(fields.level.last(), Some(&1));
     assert!(fields.x.iter().all(|x| x.is_finite()));
     let picture = sim.render(320, None).unwrap();
     assert_eq!(picture.rgb.len(), 3 * picture.width * picture.height);

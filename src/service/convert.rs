@@ -104,6 +104,11 @@ pub fn field_chunks(time: Real, f: &FieldArrays, per_chunk: usize) -> Vec<proto:
             } else {
                 f.kind[lo..hi].to_vec()
             },
+            level: if f.level.is_empty() {
+                Vec::new()
+            } else {
+                f.level[lo..hi].to_vec()
+            },
         });
         lo = hi;
         if lo >= total {
@@ -154,6 +159,7 @@ mod tests {
             pressure: seq.clone(),
             density: seq,
             kind: vec![2; n],
+            level: vec![1; n],
         };
         let limit = 64 * 1024;
         let chunks = field_chunks(0.5, &f, chunk_particles(limit));

@@ -22,7 +22,7 @@ use crate::sph::diagnostics::FluidDiagnostics;
 use crate::sph::eos;
 
 /// Particle field names [`Simulation::fields`] knows, in their fixed order.
-pub const FIELD_NAMES: &[&str] = &["x", "y", "u", "v", "pressure", "density", "kind"];
+pub const FIELD_NAMES: &[&str] = &["x", "y", "u", "v", "pressure", "density", "kind", "level"];
 
 /// The fluid's health after a step.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -106,6 +106,8 @@ pub struct FieldArrays {
     pub density: Vec<Real>,
     /// Particle kind codes (0 fluid), if requested.
     pub kind: Vec<u32>,
+    /// Refinement levels (0 the finest), if requested.
+    pub level: Vec<u32>,
 }
 
 #[derive(Debug, Clone)]
@@ -876,6 +878,11 @@ impl Simulation {
             density: collect(want("density"), &|p, k| p.rho[k]),
             kind: if want("kind") {
                 vec![0; picked.len()]
+            } else {
+                Vec::new()
+            },
+            level: if want("level") {
+                picked.iter().map(|&(l, _)| l as u32).collect()
             } else {
                 Vec::new()
             },

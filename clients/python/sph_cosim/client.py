@@ -28,7 +28,7 @@ from .v1 import cosim_pb2_grpc as pb_grpc
 T = TypeVar("T")
 
 #: Names of the particle fields :meth:`Session.fields` can ask for.
-FIELD_NAMES: Tuple[str, ...] = ("x", "y", "u", "v", "pressure", "density", "kind")
+FIELD_NAMES: Tuple[str, ...] = ("x", "y", "u", "v", "pressure", "density", "kind", "level")
 
 _CAUSALITY = {pb.PARAMETER: "parameter", pb.INPUT: "input", pb.OUTPUT: "output"}
 
@@ -538,7 +538,7 @@ class _SessionOperations:
         for chunk in chunks:
             total = chunk.total
             for n in wanted:
-                dtype = np.uint32 if n == "kind" else np.float64
+                dtype = np.uint32 if n in ("kind", "level") else np.float64
                 parts[n].append(np.asarray(getattr(chunk, n), dtype=dtype))
         out = {n: (np.concatenate(p) if p else np.empty(0)) for n, p in parts.items()}
         for n, a in out.items():

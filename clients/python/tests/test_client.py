@@ -384,8 +384,10 @@ def test_a_refined_scene_steps_and_comes_back_bit_for_bit(client: Client) -> Non
         assert "refinement_step" in s.passes
         for _ in range(3):
             s.step(0.05)
-        f = s.fields(["x", "y", "pressure"])
+        f = s.fields(["x", "y", "pressure", "level"])
         assert len(f["x"]) > 0 and np.isfinite(f["pressure"]).all()
+        # Every level's owners, the finest first.
+        assert set(np.unique(f["level"])) == {0, 1} and np.all(np.diff(f["level"].astype(int)) >= 0)
         state = s.save()
         exported = s.export_state()
         first = [s.step(0.05).outputs for _ in range(2)]

@@ -410,7 +410,7 @@ class GetFieldsRequest(_message.Message):
     def __init__(self, session_id: _Optional[str] = ..., fields: _Optional[_Iterable[str]] = ..., stride: _Optional[int] = ...) -> None: ...
 
 class FieldChunk(_message.Message):
-    __slots__ = ("time", "offset", "total", "count", "x", "y", "u", "v", "pressure", "density", "kind")
+    __slots__ = ("time", "offset", "total", "count", "x", "y", "u", "v", "pressure", "density", "kind", "level")
     TIME_FIELD_NUMBER: _ClassVar[int]
     OFFSET_FIELD_NUMBER: _ClassVar[int]
     TOTAL_FIELD_NUMBER: _ClassVar[int]
@@ -422,6 +422,7 @@ class FieldChunk(_message.Message):
     PRESSURE_FIELD_NUMBER: _ClassVar[int]
     DENSITY_FIELD_NUMBER: _ClassVar[int]
     KIND_FIELD_NUMBER: _ClassVar[int]
+    LEVEL_FIELD_NUMBER: _ClassVar[int]
     time: float
     offset: int
     total: int
@@ -433,7 +434,8 @@ class FieldChunk(_message.Message):
     pressure: _containers.RepeatedScalarFieldContainer[float]
     density: _containers.RepeatedScalarFieldContainer[float]
     kind: _containers.RepeatedScalarFieldContainer[int]
-    def __init__(self, time: _Optional[float] = ..., offset: _Optional[int] = ..., total: _Optional[int] = ..., count: _Optional[int] = ..., x: _Optional[_Iterable[float]] = ..., y: _Optional[_Iterable[float]] = ..., u: _Optional[_Iterable[float]] = ..., v: _Optional[_Iterable[float]] = ..., pressure: _Optional[_Iterable[float]] = ..., density: _Optional[_Iterable[float]] = ..., kind: _Optional[_Iterable[int]] = ...) -> None: ...
+    level: _containers.RepeatedScalarFieldContainer[int]
+    def __init__(self, time: _Optional[float] = ..., offset: _Optional[int] = ..., total: _Optional[int] = ..., count: _Optional[int] = ..., x: _Optional[_Iterable[float]] = ..., y: _Optional[_Iterable[float]] = ..., u: _Optional[_Iterable[float]] = ..., v: _Optional[_Iterable[float]] = ..., pressure: _Optional[_Iterable[float]] = ..., density: _Optional[_Iterable[float]] = ..., kind: _Optional[_Iterable[int]] = ..., level: _Optional[_Iterable[int]] = ...) -> None: ...
 
 class TerminateRequest(_message.Message):
     __slots__ = ("session_id",)
