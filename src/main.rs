@@ -1104,6 +1104,23 @@ fn run_refined(
         st.splits, st.removals, st.fills, st.shepard_fills
     );
     println!("  max |rho/rho0-1| {:.4e}", refined.max_density_deviation());
+    let levels: Vec<String> = refined
+        .levels()
+        .iter()
+        .enumerate()
+        .map(|(l, s)| {
+            let st = s.stats();
+            format!(
+                "level {l}: right-hand sides {:.2} s, neighbour builds {:.2} s ({})",
+                st.rhs_seconds, st.neighbour_seconds, st.neighbour_builds
+            )
+        })
+        .collect();
+    println!(
+        "  time split      {}; refinement steps {:.2} s",
+        levels.join("; "),
+        refined.refine_seconds()
+    );
     result.map(|_| ()).map_err(anyhow::Error::from)
 }
 

@@ -186,6 +186,9 @@ pub struct RefinedSolver {
     /// level's own constraint is off: a level's volume changes as particles split, leave and
     /// change roles.
     volume: Option<Real>,
+    /// Wall seconds spent in the refinement steps (roles, splits, removals, fills, sorting and
+    /// handing back), for the run summary; not part of the state.
+    refine_seconds: Real,
 }
 
 impl RefinedSolver {
@@ -280,6 +283,7 @@ impl RefinedSolver {
             body_states: Vec::new(),
             deformation_states: Vec::new(),
             volume: None,
+            refine_seconds: 0.0,
         };
         // Owners first, their rates evaluated, then the companions filled from them.
         for l in 0..s.levels.len() {
@@ -351,6 +355,12 @@ impl RefinedSolver {
     /// The loads on solid `k`: the finest level's (the solids sit in it).
     pub fn body_loads(&self, k: usize) -> Option<crate::body::BodyLoads> {
         self.levels[0].body_loads(k)
+    }
+
+    /// Wall seconds spent in the refinement steps since the solver was built (each level's own
+    /// step is in its solver's [`Solver::stats`]).
+    pub fn refine_seconds(&self) -> Real {
+        self.refine_seconds
     }
 
     /// What the refinement did so far.
@@ -580,11 +590,13 @@ impl RefinedSolver {
             b.2 = p.next_id;
         }
         let stats = self.stats;
+        let started = std::time::Instant::now();
         let before = self.volume.map(|_| self.owner_volume());
         let refined = match self.metric {
             MetricKind::Open(m) => self.refine(&m),
             MetricKind::Periodic(m) => self.refine(&m),
         };
+        self.refine_seconds += started.elapsed().as_secs_f64();
         if let Err(e) = refined {
             // The fills come before any level is handed back, so every solver still holds its
             // stepped particles: undo them, and put the roles and marks back with them.
