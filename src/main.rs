@@ -827,11 +827,7 @@ fn run(
         return Err(e).context("--vtk: writing a frame");
     }
     if let Some(series) = &series {
-        eprintln!(
-            "vtk: {} frames written; open {} in ParaView",
-            series.frames(),
-            series.collection_path().display()
-        );
+        vtk_written(series, "");
     }
     if let Some(path) = probes_csv {
         write_probes(&recorder, path, resumed, t0, "")?;
@@ -904,6 +900,15 @@ fn run(
         );
     }
     result.map(|_| ()).map_err(anyhow::Error::from)
+}
+
+/// `run --vtk DIR`: says how many frames were written and where the collection is.
+fn vtk_written(series: &VtkSeries, note: &str) {
+    eprintln!(
+        "vtk: {} frames written{note}; open {} in ParaView",
+        series.frames(),
+        series.collection_path().display()
+    );
 }
 
 /// `run --probes FILE`: the recorded series as CSV. What was recorded is written even when the
@@ -1043,10 +1048,9 @@ fn run_refined(
         return Err(e).context("--vtk: writing a frame");
     }
     if let Some(series) = &series {
-        eprintln!(
-            "vtk: {} frames written (every level's owners, a `level` array beside the fields); open {} in ParaView",
-            series.frames(),
-            series.collection_path().display()
+        vtk_written(
+            series,
+            " (every level's owners, a `level` array beside the fields)",
         );
     }
     if let Some(path) = probes_csv {

@@ -6,7 +6,6 @@
 //! count here (the particle limits, the fields sent) is of the particles the scene holds now.
 
 use super::SessionError;
-use crate::body::BodyLoads;
 use crate::math::{Real, Vector};
 use crate::scene::Scene;
 use crate::solver::refined::{RefinedSolver, RefinedState};
@@ -37,23 +36,6 @@ impl EngineState {
         match self {
             Self::Uniform(s) => s.particles.len(),
             Self::Refined(s) => s.particle_count(),
-        }
-    }
-
-    /// The solver state of the finest level (a uniform scene's only one).
-    pub fn finest(&self) -> Option<&SolverState> {
-        match self {
-            Self::Uniform(s) => Some(s),
-            Self::Refined(s) => s.levels.first(),
-        }
-    }
-
-    /// Whether both are states of the same kind of engine with the same number of levels.
-    fn same_shape(&self, other: &Self) -> bool {
-        match (self, other) {
-            (Self::Uniform(_), Self::Uniform(_)) => true,
-            (Self::Refined(a), Self::Refined(b)) => a.levels.len() == b.levels.len(),
-            _ => false,
         }
     }
 }
@@ -189,28 +171,17 @@ impl Engine {
     /// Goes back to a state of this scene (INVALID_ARGUMENT for one of another kind of scene or
     /// inconsistent arrays; nothing changed then).
     pub fn restore(&mut self, state: &EngineState) -> Result<(), SessionError> {
-        if !state.same_shape(&self.state_shape()) {
-            return Err(SessionError::InvalidArgument(
-                "the state is of a scene with other refinement levels".to_string(),
-            ));
-        }
+        // Each solver checks the state fits it (a refined one its levels) and changes nothing if not.
         let result = match (self, state) {
             (Self::Uniform(s), EngineState::Uniform(st)) => s.restore(st),
             (Self::Refined(r), EngineState::Refined(st)) => r.restore(st),
-            _ => return Err(SessionError::Internal("engine kinds differ".to_string())),
+            _ => {
+                return Err(SessionError::InvalidArgument(
+                    "the state is of a scene with other refinement levels".to_string(),
+                ))
+            }
         };
         result.map_err(|e| SessionError::InvalidArgument(e.to_string()))
-    }
-
-    /// An empty state of this engine's shape (for [`EngineState::same_shape`]).
-    fn state_shape(&self) -> EngineState {
-        match self {
-            Self::Uniform(_) => EngineState::Uniform(SolverState::default()),
-            Self::Refined(r) => EngineState::Refined(RefinedState {
-                levels: vec![SolverState::default(); r.levels().len()],
-                ..Default::default()
-            }),
-        }
     }
 
     /// Advances to exactly `t_end`, asking `keep_going` after every step; stops at the first
@@ -233,11 +204,6 @@ impl Engine {
             Self::Uniform(s) => set(s),
             Self::Refined(r) => r.set_on_every_level(set),
         }
-    }
-
-    /// The loads on solid `k` (the finest level's: the solids sit in it).
-    pub fn body_loads(&self, k: usize) -> Option<BodyLoads> {
-        self.finest().body_loads(k)
     }
 
     /// The swimming outputs of solid `k`, if it undulates.
