@@ -228,8 +228,8 @@ fn a_refined_session_steps_saves_restores_and_exports_bit_for_bit() {
 }
 
 /// A refined fish driven through a session: the undulation input set on every level, the box
-/// following the fish, and a save and restore through the body's motion repeat the outputs bit
-/// for bit.
+/// following the fish with a smoothed heading, and a save and restore through the body's motion
+/// (and the box's heading) repeat the outputs bit for bit.
 #[test]
 fn a_refined_fish_session_takes_its_inputs_and_restores_bit_for_bit() {
     use sph_cosim::session::Simulation;
@@ -237,7 +237,7 @@ fn a_refined_fish_session_takes_its_inputs_and_restores_bit_for_bit() {
         "fish_control",
         &[
             "resolution.particles=14".into(),
-            "refinement=[{ body = \"fish\", ahead = 0.6, sides = 0.6, wake = 0.6 }]".into(),
+            "refinement=[{ body = \"fish\", ahead = 0.6, sides = 0.6, wake = 0.6, heading = \"smoothed\", heading_time = 0.2 }]".into(),
         ],
     )
     .unwrap();
@@ -277,8 +277,14 @@ fn a_refined_fish_session_takes_its_inputs_and_restores_bit_for_bit() {
         levels.windows(2).all(|w| w[0] == w[1]),
         "every level takes the input: {levels:?}"
     );
+    let heading = |sim: &Simulation| {
+        let r = sim.engine().refined().unwrap();
+        r.map().regions()[0].0.angle().to_bits()
+    };
+    let box_after = heading(&sim);
     sim.restore(&saved).unwrap();
     assert_eq!(run(&mut sim), first);
+    assert_eq!(heading(&sim), box_after);
 }
 
 /// The refined cylinder (`cylinder_re100_unbounded`, three levels) at 8 per D at the body.

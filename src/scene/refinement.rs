@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use super::validate::invalid;
 use super::{Scene, SceneError};
 use crate::math::{Real, Vector};
-use crate::solver::refined::{check_solids_inside, Follower, RefinedSolver};
+use crate::solver::refined::{check_solids_inside, FollowHeading, Follower, RefinedSolver};
 use crate::sph::refinement::levels::MAX_LEVELS;
 use crate::sph::refinement::{FollowMargins, LevelMap, Levels, OrientedBox};
 
@@ -46,6 +46,27 @@ pub struct RefinementDecl {
     /// Margin beyond the body's back, along its wake (m).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wake: Option<Real>,
+    /// How a following box turns: `"body"` (the default) with the body's angle (and a
+    /// swimmer's recoil angle), `"smoothed"` towards it with the time constant `heading_time`,
+    /// `"fixed"` never (it only translates).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heading: Option<HeadingDecl>,
+    /// The time constant of a smoothed heading (s; default half an undulation period; required
+    /// for a body that does not undulate).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heading_time: Option<Real>,
+}
+
+/// How a box that follows a body turns (`RefinementDecl::heading`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HeadingDecl {
+    /// With the body's angle.
+    Body,
+    /// Towards the body's angle, low-pass filtered.
+    Smoothed,
+    /// Never: the box keeps the body's starting heading.
+    Fixed,
 }
 
 impl Scene {
@@ -192,13 +213,60 @@ impl Scene {
             };
             let local = OrientedBox::following(&outline, heading, margins)
                 .map_err(|e| invalid(format!("refinement[{k}]"), e.to_string()))?;
+            let heading = self.follow_heading(k, r, decl)?;
             out.push(Follower {
                 region: k,
                 body,
                 local,
+                heading,
             });
         }
         Ok(out)
+    }
+
+    /// How follower `k` turns: its `heading` (default: with the body), a smoothed heading's
+    /// `heading_time` by default half an undulation period.
+    fn follow_heading(
+        &self,
+        k: usize,
+        r: &RefinementDecl,
+        decl: &super::BodyDecl,
+    ) -> Result<FollowHeading, SceneError> {
+        let field = |f: &str| format!("refinement[{k}].{f}");
+        let period = decl
+            .undulation
+            .as_ref()
+            .filter(|u| u.frequency > 0.0)
+            .map(|u| 1.0 / u.frequency);
+        let heading = r.heading.unwrap_or(HeadingDecl::Body);
+        if heading != HeadingDecl::Smoothed {
+            if r.heading_time.is_some() {
+                return Err(invalid(
+                    field("heading_time"),
+                    "heading_time is the time constant of heading = \"smoothed\" only",
+                ));
+            }
+            return Ok(match heading {
+                HeadingDecl::Fixed => FollowHeading::Fixed,
+                _ => FollowHeading::Body,
+            });
+        }
+        let time =
+            match (r.heading_time, period) {
+                (Some(t), _) => t,
+                (None, Some(p)) => 0.5 * p,
+                (None, None) => return Err(invalid(
+                    field("heading_time"),
+                    "a smoothed heading of a body that does not undulate needs heading_time (s)",
+                )),
+            };
+        if !(time.is_finite() && time > 0.0) {
+            return Err(invalid(
+                field("heading_time"),
+                format!("must be finite and > 0 (s), got {time}"),
+            ));
+        }
+        Ok(FollowHeading::Smoothed { time })
     }
 
     /// `[[refinement]]`: finite corners with min < max, a level below [`MAX_LEVELS`] − 1, each box
@@ -221,6 +289,17 @@ impl Scene {
                     "boxes that follow a body must all follow the same body (so that they stay nested as it moves)",
                 ));
             }
+            let turn = |r: &RefinementDecl| (r.heading, r.heading_time.map(Real::to_bits));
+            if self
+                .refinement
+                .iter()
+                .any(|r| turn(r) != turn(&self.refinement[0]))
+            {
+                return Err(invalid(
+                    "refinement",
+                    "boxes that follow a body must all turn alike (the same heading and heading_time, so that they stay nested)",
+                ));
+            }
         }
         for (k, r) in self.refinement.iter().enumerate() {
             let field = |f: &str| format!("refinement[{k}].{f}");
@@ -238,6 +317,12 @@ impl Scene {
                         "a box needs min and max, or a body to follow",
                     ));
                 };
+                if r.heading.is_some() || r.heading_time.is_some() {
+                    return Err(invalid(
+                        field("heading"),
+                        "heading and heading_time belong to a box that follows a body",
+                    ));
+                }
                 if min.iter().chain(&max).any(|v| !v.is_finite()) {
                     return Err(invalid(field("min"), "the corners must be finite"));
                 }
@@ -430,5 +515,66 @@ mod tests {
         )
         .unwrap_err();
         assert!(reason(e).1.contains("that move"));
+    }
+
+    /// A following box's heading: with the body by default, a swimmer's smoothed heading half a
+    /// period by default, each choice reaching the solver, and the misplaced or inconsistent
+    /// settings refused by field.
+    #[test]
+    fn following_headings_default_and_refuse_by_field() {
+        let fish = |refine: &str| {
+            Scene::load(
+                "fish_control",
+                &[
+                    "resolution.particles=20".into(),
+                    format!("refinement={refine}"),
+                ],
+            )
+        };
+        let box_ = |extra: &str| {
+            format!("[{{ body = \"fish\", ahead = 0.6, sides = 0.6, wake = 1.0{extra} }}]")
+        };
+        let s = fish(&box_(", heading = \"smoothed\"")).unwrap();
+        let f = s.followers().unwrap();
+        let period = 1.0 / s.body[0].undulation.as_ref().unwrap().frequency;
+        assert_eq!(f[0].heading, FollowHeading::Smoothed { time: 0.5 * period });
+        for (extra, want) in [
+            ("", FollowHeading::Body),
+            (", heading = \"body\"", FollowHeading::Body),
+            (", heading = \"fixed\"", FollowHeading::Fixed),
+            (
+                ", heading = \"smoothed\", heading_time = 0.5",
+                FollowHeading::Smoothed { time: 0.5 },
+            ),
+        ] {
+            let s = fish(&box_(extra)).unwrap();
+            assert_eq!(s.followers().unwrap()[0].heading, want, "{extra}");
+        }
+        for (refine, field, words) in [
+            (
+                box_(", heading = \"body\", heading_time = 1.0"),
+                "refinement[0].heading_time",
+                "smoothed",
+            ),
+            (
+                box_(", heading = \"smoothed\", heading_time = -1.0"),
+                "refinement[0].heading_time",
+                "> 0",
+            ),
+            (
+                "[{ min = [1.0, -1.0], max = [6.0, 1.0], heading = \"fixed\" }]".into(),
+                "refinement[0].heading",
+                "follows a body",
+            ),
+            (
+                "[{ body = \"fish\", ahead = 0.2, sides = 0.2, wake = 0.4 }, { level = 1, body = \"fish\", ahead = 1.0, sides = 1.0, wake = 2.0, heading = \"fixed\" }]".into(),
+                "refinement",
+                "turn alike",
+            ),
+        ] {
+            let (f, why) = reason(fish(&refine).unwrap_err());
+            assert_eq!(f, field, "{refine}: {why}");
+            assert!(why.contains(words), "{refine}: {why}");
+        }
     }
 }

@@ -27,7 +27,8 @@
 //!   refinement (version 4, only with levels > 1) per level its particles' roles (n u8: 0 owner,
 //!              1 buffer, 2 overlapped, 3 outside) and split marks (n u8: 0 or 1) and its next
 //!              particle id (u32); then the counters splits, removals, fills, Shepard fills
-//!              (4 u64) and the volume constraint's target A0 (u8 0 or 1, then f64 if 1)
+//!              (4 u64) and the volume constraint's target A0 (u8 0 or 1, then f64 if 1);
+//!              then (version 5) the following boxes' headings: u32 count, that many f64
 //! checksum     u64      FNV-1a 64 of every byte before it
 //! ```
 //! A string is a u32 byte length and UTF-8 bytes. FNV-1a changes its state bijectively with every
@@ -47,10 +48,12 @@ use crate::sph::refinement::Role;
 /// First bytes of every exported state.
 pub const MAGIC: &[u8; 8] = b"SPHCOSIM";
 /// The version this build writes. It also reads versions 1 (no solids), 2 (no deforming solids)
-/// and 3 (one level only).
-pub const FORMAT_VERSION: u32 = 4;
+/// 3 (one level only) and 4 (no following boxes' headings).
+pub const FORMAT_VERSION: u32 = 5;
 /// The most particle levels a state may hold.
 const MAX_LEVELS: usize = 16;
+/// The most following boxes' headings a state may hold.
+const MAX_FOLLOWERS: usize = 1024;
 /// f64 values per deforming solid.
 const DEFORMATION_VALUES: usize = 31;
 const MAX_STRING: usize = 16 << 20;
@@ -202,6 +205,8 @@ pub fn encode(state: &ExportedState) -> Vec<u8> {
                     payload.extend_from_slice(&a0.to_le_bytes());
                 }
             }
+            payload.extend_from_slice(&(r.headings.len() as u32).to_le_bytes());
+            put_f64s(&mut payload, r.headings.iter().copied());
         }
     }
 
@@ -371,6 +376,13 @@ pub fn decode(bytes: &[u8]) -> Result<ExportedState, SnapshotError> {
             1 => Some(r.f64("the volume target")?),
             b => return Err(SnapshotError::Corrupt(format!("volume flag {b}"))),
         };
+        if version >= 5 {
+            let n = r.u32("the heading count")? as usize;
+            if n > MAX_FOLLOWERS {
+                return Err(SnapshotError::Corrupt(format!("{n} following boxes")));
+            }
+            refined.headings = r.f64s(n, "the following boxes' headings")?;
+        }
         refined.levels = states;
         EngineState::Refined(refined)
     };
@@ -607,6 +619,7 @@ mod tests {
                 shepard_fills: 4,
             },
             volume: Some(0.75),
+            headings: vec![3.0, 3.1],
         });
         s
     }
@@ -645,6 +658,31 @@ mod tests {
         let sum = fnv1a64(&v3);
         v3.extend_from_slice(&sum.to_le_bytes());
         assert_eq!(decode(&v3).unwrap(), s);
+    }
+
+    /// A version-4 refined state (no headings) still reads, with no headings (the boxes are then
+    /// placed at their bodies' angles).
+    #[test]
+    fn version_4_reads_without_headings() {
+        let s = refined_sample();
+        let v5 = encode(&s);
+        let EngineState::Refined(r) = &s.solver else {
+            unreachable!()
+        };
+        let cut = 4 + 8 * r.headings.len();
+        let payload = &v5[20..v5.len() - 8 - cut];
+        let mut v4 = Vec::new();
+        v4.extend_from_slice(MAGIC);
+        v4.extend_from_slice(&4u32.to_le_bytes());
+        v4.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        v4.extend_from_slice(payload);
+        let sum = fnv1a64(&v4);
+        v4.extend_from_slice(&sum.to_le_bytes());
+        let mut want = s.clone();
+        if let EngineState::Refined(r) = &mut want.solver {
+            r.headings.clear();
+        }
+        assert_eq!(decode(&v4).unwrap(), want);
     }
 
     #[test]

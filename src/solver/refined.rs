@@ -140,6 +140,9 @@ pub struct RefinedState {
     pub stats: RefinementStats,
     /// The volume constraint's target A0 when saved.
     pub volume: Option<Real>,
+    /// The following boxes' headings (their angles, rad), in follower order; empty in a state
+    /// that predates them (the boxes then take their bodies' angles).
+    pub headings: Vec<Real>,
 }
 
 impl RefinedState {
@@ -149,9 +152,10 @@ impl RefinedState {
     }
 }
 
-/// A refinement region carried by a body's rigid motion: region `region` of the map is `local`
-/// (in the body's frame, `OrientedBox::following`) placed at solid `body`'s position and angle
-/// (the angle plus the undulation's recoil angle θ_d for a deforming solid).
+/// A refinement region carried by a body's motion: region `region` of the map is `local` (in
+/// the body's frame, `OrientedBox::following`) placed at solid `body`'s position, turned by the
+/// box's heading φ, which `heading` derives from the body's angle θ (plus the undulation's
+/// recoil angle θ_d for a deforming solid).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Follower {
     /// The region's index in the map.
@@ -160,6 +164,42 @@ pub struct Follower {
     pub body: usize,
     /// The region in the solid's frame.
     pub local: OrientedBox,
+    /// How the box turns.
+    pub heading: FollowHeading,
+}
+
+/// How a following box's heading φ follows its body's angle θ.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FollowHeading {
+    /// φ = θ: the box turns with the body.
+    Body,
+    /// φ = θ(0): the box only translates.
+    Fixed,
+    /// dφ/dt = (θ − φ)/τ with τ = `time`, integrated exactly over each step with θ held at the
+    /// step's end: φ ← φ + (1 − e^{−Δt/τ}) wrap(θ − φ), wrap to (−π, π]. A swimmer's yaw
+    /// oscillates every stroke; a box turning with it sweeps its wake corners across the fluid
+    /// at ω·(wake length), far faster than the fish swims, and every sweep splits and removes
+    /// particles there.
+    Smoothed {
+        /// The time constant τ (s).
+        time: Real,
+    },
+}
+
+impl FollowHeading {
+    /// The box's heading after a step of `dt` that took the body to angle `theta`, from `phi`.
+    pub fn advance(self, phi: Real, theta: Real, dt: Real) -> Real {
+        match self {
+            Self::Body => theta,
+            Self::Fixed => phi,
+            Self::Smoothed { time } => {
+                let tau = std::f64::consts::TAU;
+                let d = theta - phi;
+                let d = d - tau * (d / tau).round();
+                phi + (-(-dt / time).exp_m1()) * d
+            }
+        }
+    }
 }
 
 /// The solvers of a refined scene's levels (level 0 the finest) and the refinement between them.
@@ -178,6 +218,9 @@ pub struct RefinedSolver {
     backup: Vec<(Vec<Role>, Vec<bool>, u32)>,
     /// The regions that follow a body, placed after every step from the finest level's pose of it.
     followers: Vec<Follower>,
+    /// Each follower's heading φ (rad), and its value before the step (put back if it fails).
+    headings: Vec<Real>,
+    headings_before: Vec<Real>,
     /// Scratch: the finest level's solid and deformation states, handed to the coarser levels.
     body_states: Vec<crate::body::BodyState>,
     deformation_states: Vec<super::deformation::DeformationState>,
@@ -212,6 +255,7 @@ impl RefinedSolver {
         }
         let domain = levels[0].0.domain;
         let mut constrain = false;
+        let mut headings = Vec::with_capacity(followers.len());
         let mut solvers = Vec::with_capacity(levels.len());
         let mut parts = Vec::with_capacity(levels.len());
         for (level, (mut config, particles)) in levels.into_iter().enumerate() {
@@ -223,6 +267,7 @@ impl RefinedSolver {
                         });
                     };
                     let angle = solid.body.initial.angle;
+                    headings.push(angle);
                     map.set_region(f.region, f.local.placed(solid.centre(), angle));
                 }
             }
@@ -280,6 +325,8 @@ impl RefinedSolver {
             stats: RefinementStats::default(),
             backup: Vec::new(),
             followers,
+            headings_before: headings.clone(),
+            headings,
             body_states: Vec::new(),
             deformation_states: Vec::new(),
             volume: None,
@@ -408,6 +455,7 @@ impl RefinedSolver {
         }
         out.stats = self.stats;
         out.volume = self.volume;
+        out.headings.clone_from(&self.headings);
     }
 
     /// Particles on all levels (owners and companions: what the scene holds and steps).
@@ -510,18 +558,31 @@ impl RefinedSolver {
             part.split.clone_from(&state.split[l]);
             part.next_id = state.next_id[l];
         }
+        if !state.headings.is_empty() && state.headings.len() != self.followers.len() {
+            return Err(SolverError::InconsistentState);
+        }
         self.stats = state.stats;
         if self.volume.is_some() {
             self.volume = state.volume;
+        }
+        if state.headings.is_empty() {
+            // A state from before the headings: the boxes at their bodies' angles.
+            for k in 0..self.followers.len() {
+                if let Some(theta) = self.body_angle(k) {
+                    self.headings[k] = theta;
+                }
+            }
+        } else {
+            self.headings.clone_from(&state.headings);
         }
         self.place_followers();
         Ok(())
     }
 
-    /// After every level stepped: each coarser level's solids take the finest level's states
-    /// (their own stepped from loads of companions only, which mean nothing), and the regions
-    /// that follow a solid move with it.
-    fn follow_the_finest_bodies(&mut self) {
+    /// After every level stepped by `dt`: each coarser level's solids take the finest level's
+    /// states (their own stepped from loads of companions only, which mean nothing), and the
+    /// regions that follow a solid move with it, their headings advanced.
+    fn follow_the_finest_bodies(&mut self, dt: Real) {
         let (finest, coarser) = self.levels.split_at_mut(1);
         if let Some(b0) = &finest[0].boundary {
             if b0.moving {
@@ -537,27 +598,43 @@ impl RefinedSolver {
                 }
             }
         }
+        self.headings_before.clone_from(&self.headings);
+        for k in 0..self.followers.len() {
+            if let Some(theta) = self.body_angle(k) {
+                self.headings[k] = self.followers[k]
+                    .heading
+                    .advance(self.headings[k], theta, dt);
+            }
+        }
         self.place_followers();
     }
 
-    /// Places the regions that follow a solid at the finest level's pose of it.
+    /// Follower `k`'s solid's angle on the finest level: θ, plus the recoil angle θ_d of a
+    /// deforming solid.
+    fn body_angle(&self, k: usize) -> Option<Real> {
+        let b = self.levels[0].boundary.as_ref()?;
+        let body = self.followers[k].body;
+        let s = b.solids.get(body)?;
+        let recoil = b
+            .deform
+            .get(body)
+            .and_then(Option::as_ref)
+            .map_or(0.0, |d| d.state.angle);
+        Some(s.state.angle + recoil)
+    }
+
+    /// Places the regions that follow a solid at the finest level's position of it, turned by
+    /// their headings.
     fn place_followers(&mut self) {
         let Some(b) = &self.levels[0].boundary else {
             return;
         };
-        for f in &self.followers {
+        for (f, &phi) in self.followers.iter().zip(&self.headings) {
             let Some(s) = b.solids.get(f.body) else {
                 continue;
             };
-            let recoil = b
-                .deform
-                .get(f.body)
-                .and_then(Option::as_ref)
-                .map_or(0.0, |d| d.state.angle);
-            self.map.set_region(
-                f.region,
-                f.local.placed(s.state.pos, s.state.angle + recoil),
-            );
+            self.map
+                .set_region(f.region, f.local.placed(s.state.pos, phi));
         }
     }
 
@@ -582,7 +659,7 @@ impl RefinedSolver {
                 return Err(e);
             }
         }
-        self.follow_the_finest_bodies();
+        self.follow_the_finest_bodies(dt);
         self.backup.resize_with(n, Default::default);
         for (b, p) in self.backup.iter_mut().zip(&self.parts) {
             b.0.clone_from(&p.roles);
@@ -603,6 +680,7 @@ impl RefinedSolver {
             for s in &mut self.levels {
                 s.undo_step();
             }
+            self.headings.clone_from(&self.headings_before);
             self.place_followers();
             for (b, p) in self.backup.iter().zip(&mut self.parts) {
                 p.roles.clone_from(&b.0);
@@ -763,5 +841,30 @@ impl RefinedSolver {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::FollowHeading;
+    use crate::math::{Real, PI};
+
+    /// The smoothed heading relaxes exponentially towards the body's angle, the same after one
+    /// step or many; it takes the short way round through ±π; the other two are what they say.
+    #[test]
+    fn a_smoothed_heading_relaxes_to_the_body_the_short_way_round() {
+        let h = FollowHeading::Smoothed { time: 0.5 };
+        let one = h.advance(0.0, 1.0, 0.5);
+        assert!((one - (1.0 - (-1.0 as Real).exp())).abs() < 1e-15);
+        let mut phi = 0.0;
+        for _ in 0..100 {
+            phi = h.advance(phi, 1.0, 0.005);
+        }
+        assert!((phi - one).abs() < 1e-12, "{phi} against {one}");
+        // From just below π to just above −π: the gap is 0.2 rad, not 2π − 0.2.
+        let phi = h.advance(PI - 0.1, -PI + 0.1, 1e9);
+        assert!((phi - (PI + 0.1)).abs() < 1e-12, "{phi}");
+        assert_eq!(FollowHeading::Body.advance(0.3, 1.0, 0.1), 1.0);
+        assert_eq!(FollowHeading::Fixed.advance(0.3, 1.0, 0.1), 0.3);
     }
 }

@@ -3,8 +3,11 @@
 //! split of the coarse particles that came within the finer level's reach.
 //!
 //! A coarse particle is split once, when it first comes within [`LevelMap::split_reach`] of the
-//! fine region, and keeps a mark while it stays within reach (its daughters exist and move on with
-//! the flow); out of reach it loses the mark, so that it is split again if it comes back. Masses:
+//! fine region, and keeps a mark (its daughters exist and move on with the flow) until it goes
+//! beyond [`LevelMap::unsplit_reach`], where its daughters, had they moved with it, have left the
+//! buffer band and been removed; it loses the mark there, so that it is split again if it comes
+//! back. (Unmarked at the split reach itself, a particle swaying across it would be split again
+//! on top of its living daughters every sway, and the doubled fine particles compress.) Masses:
 //! a split adds exactly the parent's mass to the fine level (four daughters of m/4), a removal
 //! takes exactly the removed particle's.
 
@@ -108,6 +111,11 @@ fn within_reach(map: &LevelMap, coarse_level: usize, x: Vector) -> bool {
         && map.distance_to_level(x, coarse_level - 1) < map.split_reach(coarse_level - 1)
 }
 
+fn beyond_unsplit_reach(map: &LevelMap, coarse_level: usize, x: Vector) -> bool {
+    coarse_level == 0
+        || map.distance_to_level(x, coarse_level - 1) >= map.unsplit_reach(coarse_level - 1)
+}
+
 /// What one refinement step did.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct AdaptCount {
@@ -149,16 +157,15 @@ pub fn adapt_pair(
         retain_field(&mut fine.roles, &fine.keep);
         retain_field(&mut fine.split, &fine.keep);
     }
-    // Split the coarse particles that came within reach; unmark those that left it.
+    // Unmark the coarse particles beyond the unsplit reach; split those that came within reach.
     let dx = map.levels().dx(coarse.level);
     let p = &coarse.particles;
     for k in 0..p.len() {
-        let reach = within_reach(map, coarse.level, p.pos[k]);
-        if !reach {
-            coarse.split[k] = false;
+        if coarse.split[k] {
+            coarse.split[k] = !beyond_unsplit_reach(map, coarse.level, p.pos[k]);
             continue;
         }
-        if coarse.split[k] {
+        if !within_reach(map, coarse.level, p.pos[k]) {
             continue;
         }
         coarse.split[k] = true;
@@ -251,6 +258,69 @@ mod tests {
         assert!(
             fine.particles.len().abs_diff(n0) <= 40,
             "{} against {n0}: {totals:?}",
+            fine.particles.len()
+        );
+    }
+
+    /// The fluid swings to and fro across the split reach (a wake's sway at a box's side): each
+    /// coarse particle is split once, not once a swing, so the fine particles never double up;
+    /// carried on beyond the unsplit reach and back, it is split again (its daughters gone).
+    #[test]
+    fn a_swing_across_the_split_reach_splits_once() {
+        let levels = Levels::new(0.05, 2).unwrap();
+        let (min, max) = (Vector::new(0.0, 0.0), Vector::new(3.0, 1.0));
+        let fine_box =
+            OrientedBox::axis_aligned(Vector::new(1.2, 0.3), Vector::new(1.8, 0.7)).unwrap();
+        let map = LevelMap::new(levels, vec![(fine_box, 0)]).unwrap();
+        let mut fine = level(
+            &map,
+            0,
+            &level_sites(&map, 0, min, max, |_| true),
+            Vector::zeros(),
+        );
+        let mut coarse = level(
+            &map,
+            1,
+            &level_sites(&map, 1, min, max, |_| true),
+            Vector::zeros(),
+        );
+        let n0 = fine.particles.len();
+        let step = |fine: &mut LevelParticles, coarse: &mut LevelParticles, dx: Real| {
+            for lp in [&mut *fine, &mut *coarse] {
+                for x in &mut lp.particles.pos {
+                    x.x += dx;
+                }
+            }
+            adapt_pair(&map, fine, coarse, |_, _, _| Matrix::zeros())
+        };
+        // Swing by ±0.04 (less than the coarse spacing 0.1): first a few splits as the
+        // particles first reach in, then none.
+        let mut first = AdaptCount::default();
+        let mut later = AdaptCount::default();
+        for swing in 0..20 {
+            for k in 0..8 {
+                let dx = if k < 4 { 0.01 } else { -0.01 };
+                let c = step(&mut fine, &mut coarse, dx);
+                let t = if swing == 0 { &mut first } else { &mut later };
+                t.split += c.split;
+                t.removed += c.removed;
+            }
+        }
+        assert!(first.split > 0, "{first:?}");
+        assert_eq!(later.split, 0, "split again every swing: {later:?}");
+        assert!(fine.particles.len() <= n0 + 4 * first.split);
+        // Carried 0.5 to the right and back: the particles that went beyond the unsplit reach
+        // and came back are split again, and the fine level is back near its size.
+        let mut away = AdaptCount::default();
+        for dx in [0.01; 50].into_iter().chain([-0.01; 50]) {
+            let c = step(&mut fine, &mut coarse, dx);
+            away.split += c.split;
+            away.removed += c.removed;
+        }
+        assert!(away.split > 0 && away.removed > 0, "{away:?}");
+        assert!(
+            fine.particles.len().abs_diff(n0) <= 40,
+            "{} against {n0}: {away:?}",
             fine.particles.len()
         );
     }

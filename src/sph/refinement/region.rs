@@ -184,6 +184,11 @@ impl OrientedBox {
         self.center
     }
 
+    /// The angle its axes are turned by (rad).
+    pub fn angle(&self) -> Real {
+        self.angle
+    }
+
     /// The half sizes along the box's own axes.
     pub fn half(&self) -> Vector {
         self.half
@@ -297,6 +302,17 @@ impl LevelMap {
     pub fn split_reach(&self, level: usize) -> Real {
         debug_assert!(level < self.levels.coarsest());
         self.levels.support(level) + 0.25 * self.levels.dx(level + 1)
+    }
+
+    /// How far from R_l a split level-(l+1) particle goes before it loses its mark (and is split
+    /// again if it comes back): b_l + Δx_(l+1)/4, where its daughters, had they moved with it,
+    /// are all beyond the buffer band and removed. Between the split reach and this distance a
+    /// particle keeps its mark, so that one swinging to and fro across the reach (a wake's
+    /// lateral sway, a following box swaying with its swimmer) is not split on top of its
+    /// daughters every swing.
+    pub fn unsplit_reach(&self, level: usize) -> Real {
+        debug_assert!(level < self.levels.coarsest());
+        self.band_width(level) + 0.25 * self.levels.dx(level + 1)
     }
 
     /// Checks that each region of level l below coarsest − 1 lies inside a region of level l + 1
@@ -434,6 +450,7 @@ mod tests {
         assert_eq!(map.role(v(0.25, 0.0), 0), Role::Buffer);
         assert_eq!(map.role(v(0.27, 0.0), 0), Role::Outside);
         assert!((map.split_reach(0) - 0.045).abs() < 1e-15);
+        assert!(map.unsplit_reach(0) > map.band_width(0) && map.band_width(0) > map.split_reach(0));
         // Level 1: overlapped in the fine box, owner in the middle one, buffer 0.12 beyond it.
         assert_eq!(map.role(v(0.0, 0.0), 1), Role::Overlapped);
         assert_eq!(map.role(v(0.5, 0.0), 1), Role::Owner);
