@@ -7,6 +7,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
+use sph_cosim::math::Vector;
 use sph_cosim::report::probes::ProbeRecorder;
 use sph_cosim::report::validation::{run_case, ValidationOptions, ValidationReport, CASES};
 use sph_cosim::report::vtk::VtkSeries;
@@ -873,6 +874,7 @@ fn run(
         d.max_speed / scene.fluid.sound_speed
     );
     println!("  max |rho/rho0-1| {:.4e}", d.max_density_deviation);
+    print_momentum(d.momentum, solver.boundary().map(|b| b.momentum()));
     println!(
         "  pair loops      {:.3e} pair interactions/s/thread over {} rhs evaluations; {} neighbour builds",
         st.rhs_pairs as f64 / st.rhs_seconds.max(1e-12) / rayon::current_num_threads() as f64,
@@ -1108,6 +1110,10 @@ fn run_refined(
         st.splits, st.removals, st.fills, st.shepard_fills
     );
     println!("  max |rho/rho0-1| {:.4e}", refined.max_density_deviation());
+    print_momentum(
+        refined.diagnostics().momentum,
+        refined.levels()[0].boundary().map(|b| b.momentum()),
+    );
     let levels: Vec<String> = refined
         .levels()
         .iter()
@@ -1675,4 +1681,15 @@ fn fmu(
         summary.variables, summary.particles
     );
     Ok(())
+}
+
+/// The summary's momentum line: the fluid's Σ m u (every level's owners), the solids' Σ M V and
+/// their sum (per unit depth). In a periodic box without a body force the sum stays at its start.
+fn print_momentum(fluid: Vector, solids: Option<Vector>) {
+    let s = solids.unwrap_or_else(Vector::zeros);
+    let t = fluid + s;
+    println!(
+        "  momentum        fluid ({:+.4e}, {:+.4e}), solids ({:+.4e}, {:+.4e}), sum ({:+.4e}, {:+.4e})",
+        fluid.x, fluid.y, s.x, s.y, t.x, t.y
+    );
 }

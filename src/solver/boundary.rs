@@ -522,6 +522,14 @@ impl Boundary {
         }
     }
 
+    /// The solids' momentum Σ M V (each solid's mass times its centre's velocity; a fixed solid
+    /// adds nothing).
+    pub fn momentum(&self) -> Vector {
+        self.solids
+            .iter()
+            .fold(Vector::zeros(), |p, s| p + s.state.vel * s.body.mass)
+    }
+
     /// The solids' states, for saving.
     pub fn states(&self) -> impl Iterator<Item = BodyState> + '_ {
         self.solids.iter().map(|s| s.state)

@@ -463,8 +463,9 @@ impl RefinedSolver {
         self.levels.iter().map(|s| s.particles().len()).sum()
     }
 
-    /// Max |u|, max |ρ/ρ0 − 1| and the kinetic energy ½ Σ m |u|² over every level's owners (each
-    /// piece of fluid counted once: the companions repeat the other levels' fluid).
+    /// Max |u|, max |ρ/ρ0 − 1|, the kinetic energy ½ Σ m |u|² and the momentum Σ m u over every
+    /// level's owners (each piece of fluid counted once: the companions repeat the other levels'
+    /// fluid).
     pub fn diagnostics(&self) -> FluidDiagnostics {
         let mut out = FluidDiagnostics::default();
         for s in &self.levels {
@@ -479,6 +480,7 @@ impl RefinedSolver {
             out.max_speed = out.max_speed.max(d.max_speed);
             out.max_density_deviation = out.max_density_deviation.max(d.max_density_deviation);
             out.kinetic_energy += d.kinetic_energy;
+            out.momentum += d.momentum;
         }
         out
     }

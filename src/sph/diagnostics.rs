@@ -134,6 +134,8 @@ pub struct FluidDiagnostics {
     pub max_density_deviation: Real,
     /// Σ ½ m_i |u_i|².
     pub kinetic_energy: Real,
+    /// The fluid's momentum Σ m_i u_i (per unit depth).
+    pub momentum: Vector,
 }
 
 /// Computes [`FluidDiagnostics`] sequentially, so the energy sum has one fixed order and the result
@@ -144,17 +146,23 @@ pub fn fluid_diagnostics(
     rho: &[Real],
     mass: &[Real],
 ) -> FluidDiagnostics {
-    let (max_speed2, max_dev, ke) = vel.iter().zip(rho).zip(mass).fold(
-        (0.0, 0.0, 0.0),
-        |(s, d, e): (Real, Real, Real), ((u, &r), &m)| {
+    let (max_speed2, max_dev, ke, momentum) = vel.iter().zip(rho).zip(mass).fold(
+        (0.0, 0.0, 0.0, Vector::zeros()),
+        |(s, d, e, p): (Real, Real, Real, Vector), ((u, &r), &m)| {
             let u2 = u.norm_squared();
-            (s.max(u2), d.max((r / rho0 - 1.0).abs()), e + 0.5 * m * u2)
+            (
+                s.max(u2),
+                d.max((r / rho0 - 1.0).abs()),
+                e + 0.5 * m * u2,
+                p + u * m,
+            )
         },
     );
     FluidDiagnostics {
         max_speed: max_speed2.sqrt(),
         max_density_deviation: max_dev,
         kinetic_energy: ke,
+        momentum,
     }
 }
 
@@ -208,5 +216,20 @@ mod tests {
             check(&g, &p2, &vel, &rho).unwrap().quantity,
             GuardQuantity::NonFinitePosition
         );
+    }
+
+    /// Speed, density deviation, kinetic energy and momentum of three particles, by hand.
+    #[test]
+    fn fluid_diagnostics_sum_energy_and_momentum() {
+        let vel = [
+            Vector::new(1.0, 0.0),
+            Vector::new(0.0, -2.0),
+            Vector::new(-0.5, 0.5),
+        ];
+        let d = fluid_diagnostics(1000.0, &vel, &[1000.0, 1020.0, 990.0], &[1.0, 2.0, 4.0]);
+        assert_eq!(d.max_speed, 2.0);
+        assert!((d.max_density_deviation - 0.02).abs() < 1e-15);
+        assert_eq!(d.kinetic_energy, 0.5 + 4.0 + 1.0);
+        assert_eq!(d.momentum, Vector::new(-1.0, -2.0));
     }
 }
