@@ -323,8 +323,11 @@ impl Solver {
             work,
             stats,
             boundary,
+            owners,
             ..
         } = self;
+        // Only the owners' rates are wanted: a refined level's companions hold theirs.
+        let (n_fluid, rows) = (p.len(), (*owners).min(p.len()));
         let pipe = &config.pipeline;
         // Field by field: the loop writes the fluid's rates while it reads these.
         let fluid = LoopFields {
@@ -369,6 +372,7 @@ impl Solver {
                 geometry: &work.geometry,
                 motion: &work.motion,
             }),
+            n_fluid,
         };
         let rate_pairs = fluid_rates(
             &config.fluid,
@@ -377,8 +381,8 @@ impl Solver {
             metric,
             list,
             input,
-            &mut p.acc,
-            &mut p.drho,
+            &mut p.acc[..rows],
+            &mut p.drho[..rows],
         );
         stats.rates_pairs += rate_pairs;
         stats.charge_rhs(t, |s| &mut s.rates_seconds);

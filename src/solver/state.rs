@@ -56,7 +56,14 @@ impl Solver {
         {
             return Err(SolverError::InconsistentState);
         }
+        // A solver without companions (every solver but a refined scene's levels, which set
+        // their parts after restoring) owns whatever count the state holds.
+        let no_companions = self.owners == self.particles.len() && self.shifted == self.owners;
         self.particles.clone_from(p);
+        if no_companions {
+            self.owners = n;
+            self.shifted = n;
+        }
         self.time = state.time;
         self.steps = state.steps;
         self.since_reorder = state.since_reorder;

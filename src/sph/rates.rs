@@ -69,6 +69,10 @@ pub struct RateInputs<'a> {
     /// This stage's pairs within the support and packed records, from the renormalisation pass
     /// (`None` where that pass does not run; the loop then tests the list itself).
     pub support: Option<SupportInput<'a>>,
+    /// The fluid particles: rows [0, n_fluid) of `pos` (the ghosts follow). The loop writes the
+    /// rates of the first `acc.len()` ≤ n_fluid of them; the rest (a refined level's companions,
+    /// whose rates are held) are neighbours only.
+    pub n_fluid: usize,
 }
 
 /// What the renormalisation pass hands the main pass: the fluid rows' pairs within the support
@@ -179,15 +183,15 @@ fn rates_with<M: Metric, const DELTA: u8, const VISC: bool>(
         ghost_delta_grad,
         ghost_pair_floor,
         support,
+        n_fluid,
     } = input;
+    debug_assert!(acc.len() <= n_fluid && drho.len() == acc.len());
     let support = support.filter(|sp| {
-        sp.pairs.rows() == acc.len()
-            && sp.geometry.len() == pos.len()
-            && sp.motion.len() == pos.len()
+        sp.pairs.rows() == n_fluid && sp.geometry.len() == pos.len() && sp.motion.len() == pos.len()
     });
     let inv_c0_sq = 1.0 / (fluid.c0 * fluid.c0);
 
-    let nf = acc.len();
+    let nf = n_fluid;
     acc.par_iter_mut()
         .zip(drho.par_iter_mut())
         .enumerate()
@@ -482,6 +486,7 @@ mod tests {
             ghost_delta_grad: &[],
             ghost_pair_floor: Real::NEG_INFINITY,
             support: None,
+            n_fluid: pos.len(),
         }
     }
 
