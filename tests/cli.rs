@@ -1142,6 +1142,21 @@ fn a_refined_vortex_validates_and_explains_its_levels() {
         "--explain",
     ]));
     assert!(!plain.contains("refinement_step"), "{plain}");
+    // A box that follows a body says how it turns; a fixed one says nothing of it.
+    assert!(!text.contains("following a body"), "{text}");
+    let fish = stdout(&sph(&[
+        "run",
+        "fish_control",
+        "--resolution",
+        "20",
+        "--set",
+        r#"refinement=[{ body = "fish", ahead = 0.6, sides = 0.6, wake = 1.0, heading = "smoothed" }]"#,
+        "--explain",
+    ]));
+    assert!(
+        fish.contains("turned towards its angle with tau = 5.0000e-1 s"),
+        "{fish}"
+    );
 
     // A refined run of this scene with more arguments.
     let refined_run = |extra: &[&str]| {
@@ -1232,6 +1247,16 @@ fn a_refined_vortex_validates_and_explains_its_levels() {
     };
     let (a, b) = (deviation(&resumed), deviation(&straight));
     assert!((a - b).abs() < 0.05 * b, "{a} vs {b}");
+    // The momentum books: the stream carries the fluid along +x.
+    let text = stdout(&straight);
+    let line = text
+        .lines()
+        .find(|l| l.trim_start().starts_with("momentum"))
+        .unwrap_or_else(|| panic!("{text}"));
+    assert!(
+        line.contains("fluid (+") && line.contains("sum ("),
+        "{line}"
+    );
     assert!(
         stdout(&resumed).contains("time            1.000000e-1"),
         "{}",

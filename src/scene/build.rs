@@ -180,6 +180,10 @@ impl Scene {
                 levels: self.refinement_levels(),
                 regions: self.refinement.len(),
                 finest_dx: self.finest_dx(),
+                following: self
+                    .followers()
+                    .ok()
+                    .and_then(|f| f.first().map(|f| f.heading)),
             }),
             relaxation: self.stream.as_ref().map(|z| RelaxationZone {
                 x0: z.x0,

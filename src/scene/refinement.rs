@@ -168,7 +168,7 @@ impl Scene {
 
     /// The boxes that follow a body: each in the body's frame around its outline at t = 0 with
     /// its margins, the heading the body's −x for a swimmer (its head), +x for a rigid body.
-    fn followers(&self) -> Result<Vec<Follower>, SceneError> {
+    pub(super) fn followers(&self) -> Result<Vec<Follower>, SceneError> {
         let mut out = Vec::new();
         for (k, r) in self.refinement.iter().enumerate() {
             let Some(name) = &r.body else { continue };

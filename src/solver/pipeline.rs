@@ -3,6 +3,7 @@
 use serde::Serialize;
 
 use super::integrator::Integrator;
+use super::refined::FollowHeading;
 use crate::sph::momentum::TensileControl;
 use crate::sph::rates::RateTerms;
 use crate::sph::renormalisation::GradientLambda;
@@ -137,6 +138,8 @@ pub struct RefinementPasses {
     pub regions: usize,
     /// The finest spacing Δx_0.
     pub finest_dx: crate::math::Real,
+    /// How the boxes that follow a body turn (`None`: every box is fixed).
+    pub following: Option<super::refined::FollowHeading>,
 }
 
 /// What the solids of a scene need (spec §7–9).
@@ -478,8 +481,22 @@ impl Pipeline {
                 EndOfStep,
                 Executor::Refinement,
                 format!(
-                    "{} levels, dx = {:.6e} x 2^l, {} box(es); every level steps the same dt (coarsest first, a failed level undoes the others); then roles from the positions, fine particles beyond their band (4 dx_l + dx_(l+1)) removed, coarse ones within 4 dx_l + dx_(l+1)/4 of the finer box split in four (mass m/4 exact, u + grad u . delta)",
-                    r.levels, r.finest_dx, r.regions
+                    "{} levels, dx = {:.6e} x 2^l, {} box(es){}; every level steps the same dt (coarsest first, a failed level undoes the others); then roles from the positions, fine particles beyond their band (4 dx_l + dx_(l+1)) removed, coarse ones within 4 dx_l + dx_(l+1)/4 of the finer box split in four (mass m/4 exact, u + grad u . delta), marked until beyond 4 dx_l + 5/4 dx_(l+1)",
+                    r.levels,
+                    r.finest_dx,
+                    r.regions,
+                    match r.following {
+                        None => String::new(),
+                        Some(FollowHeading::Body) => {
+                            ", following a body: carried with it, turned with its angle".into()
+                        }
+                        Some(FollowHeading::Fixed) => {
+                            ", following a body: carried with it, never turned".into()
+                        }
+                        Some(FollowHeading::Smoothed { time }) => format!(
+                            ", following a body: carried with it, turned towards its angle with tau = {time:.4e} s"
+                        ),
+                    }
                 ),
             );
             add(

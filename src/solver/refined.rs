@@ -509,6 +509,7 @@ impl RefinedSolver {
             levels: self.levels.len(),
             regions: self.map.regions().len(),
             finest_dx: self.levels[0].config().fluid.dx,
+            following: self.followers.first().map(|f| f.heading),
         });
         p
     }
