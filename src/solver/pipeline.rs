@@ -503,7 +503,7 @@ impl Pipeline {
                 "companion_fill",
                 EndOfStep,
                 Executor::Refinement,
-                "buffer particles from the coarser level's owners, overlapped ones from the finer level's, by the linear MLS fit (u, rho and the rates, held through the next step); owners integrated, owners and overlapped shifted".into(),
+                "buffer particles from the coarser level's owners, overlapped ones from the finer level's, by the linear MLS fit (u, rho and the rates, held through the next step); owners integrated; owners, overlapped and the buffer within dx_(l+1) of the box shifted".into(),
             );
             if self.volume_constraint {
                 add(

@@ -21,6 +21,7 @@ use crate::sph::diagnostics::{fluid_diagnostics, FluidDiagnostics};
 use crate::sph::kernel::WendlandC2;
 use crate::sph::neighbors::{Metric, NeighbourError};
 use crate::sph::particles::{ParticleSet, PermuteScratch};
+use crate::sph::refinement::adapt::inner_buffer;
 use crate::sph::refinement::{
     adapt_pair, fill_companions, initial_role, velocity_gradient, AdaptCount, CellIndex, LevelMap,
     LevelParticles, MlsError, OrientedBox, Role, SourceLevel,
@@ -335,7 +336,8 @@ impl RefinedSolver {
         // Owners first, their rates evaluated, then the companions filled from them.
         for l in 0..s.levels.len() {
             let cell = s.kernels[l].support();
-            let (owners, shifted) = s.parts[l].sort_owners_first(s.origin, cell, &mut s.permute);
+            let (owners, shifted) =
+                s.parts[l].sort_owners_first(&s.map, s.origin, cell, &mut s.permute);
             s.levels[l]
                 .replace_particles(&s.parts[l].particles, owners, shifted)
                 .map_err(|source| RefinedError::Solver { level: l, source })?;
@@ -545,29 +547,13 @@ impl RefinedSolver {
         {
             return Err(SolverError::InconsistentState);
         }
-        for l in 0..n {
-            let roles = &state.roles[l];
-            let owners = roles.iter().take_while(|&&r| r == Role::Owner).count();
-            let shifted = owners
-                + roles[owners..]
-                    .iter()
-                    .take_while(|&&r| r == Role::Overlapped)
-                    .count();
-            self.levels[l].restore(&state.levels[l])?;
-            // The companions' held rates are the rates they carried when saved.
-            self.levels[l].replace_particles(&state.levels[l].particles, owners, shifted)?;
-            let part = &mut self.parts[l];
-            part.roles.clone_from(roles);
-            part.split.clone_from(&state.split[l]);
-            part.next_id = state.next_id[l];
-        }
         if !state.headings.is_empty() && state.headings.len() != self.followers.len() {
             return Err(SolverError::InconsistentState);
         }
-        self.stats = state.stats;
-        if self.volume.is_some() {
-            self.volume = state.volume;
+        for l in 0..n {
+            self.levels[l].restore(&state.levels[l])?;
         }
+        // The boxes where they were when saved (the inner buffer below is measured to them).
         if state.headings.is_empty() {
             // A state from before the headings: the boxes at their bodies' angles.
             for k in 0..self.followers.len() {
@@ -579,6 +565,31 @@ impl RefinedSolver {
             self.headings.clone_from(&state.headings);
         }
         self.place_followers();
+        for l in 0..n {
+            let roles = &state.roles[l];
+            let owners = roles.iter().take_while(|&&r| r == Role::Owner).count();
+            let overlapped = roles[owners..]
+                .iter()
+                .take_while(|&&r| r == Role::Overlapped)
+                .count();
+            let pos = &state.levels[l].particles.pos;
+            let inner = roles[owners + overlapped..]
+                .iter()
+                .zip(&pos[owners + overlapped..])
+                .take_while(|&(&r, &x)| r == Role::Buffer && inner_buffer(&self.map, l, x))
+                .count();
+            let shifted = owners + overlapped + inner;
+            // The companions' held rates are the rates they carried when saved.
+            self.levels[l].replace_particles(&state.levels[l].particles, owners, shifted)?;
+            let part = &mut self.parts[l];
+            part.roles.clone_from(roles);
+            part.split.clone_from(&state.split[l]);
+            part.next_id = state.next_id[l];
+        }
+        self.stats = state.stats;
+        if self.volume.is_some() {
+            self.volume = state.volume;
+        }
         Ok(())
     }
 
@@ -831,7 +842,7 @@ impl RefinedSolver {
         for l in 0..n {
             let cell = self.kernels[l].support();
             let (owners, shifted) =
-                self.parts[l].sort_owners_first(self.origin, cell, &mut self.permute);
+                self.parts[l].sort_owners_first(&self.map, self.origin, cell, &mut self.permute);
             // The arrays are whole and non-empty (every level keeps its owners), so this holds.
             if self.levels[l]
                 .replace_particles(&self.parts[l].particles, owners, shifted)

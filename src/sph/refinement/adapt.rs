@@ -65,12 +65,14 @@ impl LevelParticles {
     }
 
     /// Reorders the particles, their roles and marks: owners first, then the overlapped particles,
-    /// then the buffer, each part in cell order (rows of square cells of size `cell` from
-    /// `origin`, then index), so that the solver integrates [0, owners), shifts [0, owners +
-    /// overlapped) and the neighbour loops keep their locality. Returns the counts of the first
-    /// part and of the first two. Reuses its scratch buffers.
+    /// then the inner buffer (within Δx_(l+1) of the level's region, [`inner_buffer`]), then the
+    /// rest of the buffer, each part in cell order (rows of square cells of size `cell` from
+    /// `origin`, then index), so that the solver integrates [0, owners), shifts the first three
+    /// parts and the neighbour loops keep their locality. Returns the count of the first part
+    /// and of the first three. Reuses its scratch buffers.
     pub fn sort_owners_first(
         &mut self,
+        map: &LevelMap,
         origin: Vector,
         cell: Real,
         scratch: &mut PermuteScratch,
@@ -84,7 +86,8 @@ impl LevelParticles {
             let part = match self.roles[k] {
                 Role::Owner => 0,
                 Role::Overlapped => 1,
-                Role::Buffer | Role::Outside => 2,
+                Role::Buffer if inner_buffer(map, self.level, self.particles.pos[k]) => 2,
+                Role::Buffer | Role::Outside => 3,
             };
             self.keys.push((part, cy, cx, k as u32));
         }
@@ -101,9 +104,18 @@ impl LevelParticles {
             .extend(self.order.iter().map(|&k| self.split[k as usize]));
         std::mem::swap(&mut self.split, &mut self.keep);
         let owners = self.keys.iter().take_while(|k| k.0 == 0).count();
-        let shifted = self.keys.iter().take_while(|k| k.0 <= 1).count();
+        let shifted = self.keys.iter().take_while(|k| k.0 <= 2).count();
         (owners, shifted)
     }
+}
+
+/// Whether a buffer particle of `level` at x lies within Δx_(l+1) of the level's region: its
+/// kernel support (s_l) then ends inside the band (b_l = s_l + Δx_(l+1)), full of the level's
+/// particles, so it is shifted like an owner. Unshifted, the buffer moves only with the velocities
+/// filled from the coarser level while the owners beside it move with their own, and where a
+/// wake runs along a box's side the owners crowd against it.
+pub fn inner_buffer(map: &LevelMap, level: usize, x: Vector) -> bool {
+    level < map.levels().coarsest() && map.distance_to_level(x, level) < map.levels().dx(level + 1)
 }
 
 fn within_reach(map: &LevelMap, coarse_level: usize, x: Vector) -> bool {
