@@ -194,9 +194,9 @@ impl FollowHeading {
             Self::Body => theta,
             Self::Fixed => phi,
             Self::Smoothed { time } => {
-                let tau = std::f64::consts::TAU;
+                let turn = 2.0 * crate::math::PI;
                 let d = theta - phi;
-                let d = d - tau * (d / tau).round();
+                let d = d - turn * (d / turn).round();
                 phi + (-(-dt / time).exp_m1()) * d
             }
         }

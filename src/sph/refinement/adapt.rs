@@ -220,18 +220,30 @@ mod tests {
         LevelParticles::new(map, l, p)
     }
 
+    /// Two levels (Δx_0 = 0.05) over [0, 3] × [0, 1], the fine box [1.2, 1.8] × [0.3, 0.7].
+    fn fine_box_in_a_channel() -> LevelMap {
+        let levels = Levels::new(0.05, 2).unwrap();
+        let fine_box =
+            OrientedBox::axis_aligned(Vector::new(1.2, 0.3), Vector::new(1.8, 0.7)).unwrap();
+        LevelMap::new(levels, vec![(fine_box, 0)]).unwrap()
+    }
+
+    /// Both levels of `map` over the whole channel, moving at `u`.
+    fn both_levels(map: &LevelMap, u: Vector) -> (LevelParticles, LevelParticles) {
+        let (min, max) = (Vector::new(0.0, 0.0), Vector::new(3.0, 1.0));
+        (
+            level(map, 0, &level_sites(map, 0, min, max, |_| true), u),
+            level(map, 1, &level_sites(map, 1, min, max, |_| true), u),
+        )
+    }
+
     /// A uniform stream carries both levels past a fixed fine box: what leaves the band is
     /// removed, what comes within reach is split, and the masses balance to the last bit.
     #[test]
     fn a_stream_through_a_fine_box_splits_and_removes_with_exact_mass_books() {
-        let levels = Levels::new(0.05, 2).unwrap();
-        let (min, max) = (Vector::new(0.0, 0.0), Vector::new(3.0, 1.0));
-        let fine_box =
-            OrientedBox::axis_aligned(Vector::new(1.2, 0.3), Vector::new(1.8, 0.7)).unwrap();
-        let map = LevelMap::new(levels, vec![(fine_box, 0)]).unwrap();
+        let map = fine_box_in_a_channel();
         let u = Vector::new(0.5, 0.0);
-        let mut fine = level(&map, 0, &level_sites(&map, 0, min, max, |_| true), u);
-        let mut coarse = level(&map, 1, &level_sites(&map, 1, min, max, |_| true), u);
+        let (mut fine, mut coarse) = both_levels(&map, u);
         // Nothing to do before anything moves.
         let none = adapt_pair(&map, &mut fine, &mut coarse, |_, _, _| Matrix::zeros());
         assert_eq!(none, AdaptCount::default());
@@ -279,23 +291,8 @@ mod tests {
     /// carried on beyond the unsplit reach and back, it is split again (its daughters gone).
     #[test]
     fn a_swing_across_the_split_reach_splits_once() {
-        let levels = Levels::new(0.05, 2).unwrap();
-        let (min, max) = (Vector::new(0.0, 0.0), Vector::new(3.0, 1.0));
-        let fine_box =
-            OrientedBox::axis_aligned(Vector::new(1.2, 0.3), Vector::new(1.8, 0.7)).unwrap();
-        let map = LevelMap::new(levels, vec![(fine_box, 0)]).unwrap();
-        let mut fine = level(
-            &map,
-            0,
-            &level_sites(&map, 0, min, max, |_| true),
-            Vector::zeros(),
-        );
-        let mut coarse = level(
-            &map,
-            1,
-            &level_sites(&map, 1, min, max, |_| true),
-            Vector::zeros(),
-        );
+        let map = fine_box_in_a_channel();
+        let (mut fine, mut coarse) = both_levels(&map, Vector::zeros());
         let n0 = fine.particles.len();
         let step = |fine: &mut LevelParticles, coarse: &mut LevelParticles, dx: Real| {
             for lp in [&mut *fine, &mut *coarse] {
