@@ -100,6 +100,13 @@ impl Shape {
                     }
                     let y_t =
                         naca_half_thickness(s / chord, *chord, *thickness, *closed_trailing_edge);
+                    // Each ghost stands for its layer of the column: Δx thick, but the
+                    // innermost row (the next would cross the midline) also takes the strip
+                    // down to the midline, so the rows tile the column's section (to the
+                    // kernel-support depth) at any y_t / Δx. The one midline row of a rear
+                    // thinner than Δx keeps Δx² (a choice: a wall one row thick; with its
+                    // true 2 y_t Δx the fluid of the two sides closed in on the thin tail and
+                    // tripped the density guard there, docs/swimming.md).
                     if y_t < 0.5 * dx {
                         put(Vector::new(s, 0.0), dx * dx);
                         continue;
@@ -111,8 +118,13 @@ impl Shape {
                         if eta <= 0.0 || below > depth {
                             break;
                         }
-                        put(Vector::new(s, eta), dx * dx);
-                        put(Vector::new(s, -eta), dx * dx);
+                        let layer = if eta - dx <= 0.0 {
+                            y_t - m as Real * dx
+                        } else {
+                            dx
+                        };
+                        put(Vector::new(s, eta), layer * dx);
+                        put(Vector::new(s, -eta), layer * dx);
                         m += 1;
                     }
                 }
@@ -294,7 +306,31 @@ mod tests {
                 assert!(col.iter().all(|g| g.y.abs() > 0.0 && g.y.abs() <= y_t));
             }
         }
-        assert!(ghosts.volume.iter().all(|v| *v == dx * dx));
+        // The volumes tile each column's section (the whole of it: 4Δx is deeper than y_t),
+        // but a column thinner than Δx, whose one ghost keeps Δx².
+        let mut tiled = 0;
+        for k in 0..columns {
+            let s = (k as Real + 0.5) * dx;
+            let y_t = naca_half_thickness(s / chord, chord, t, false);
+            let expected = if y_t < 0.5 * dx {
+                dx * dx
+            } else {
+                tiled += 1;
+                2.0 * y_t * dx
+            };
+            let v: Real = ghosts
+                .pos
+                .iter()
+                .zip(&ghosts.volume)
+                .filter(|(g, _)| (g.x - s).abs() < 1e-12)
+                .map(|(_, v)| v)
+                .sum();
+            assert!(
+                (v - expected).abs() < 1e-14,
+                "column {k}: {v} against {expected}"
+            );
+        }
+        assert!(tiled > columns / 2, "{tiled} of {columns} columns tiled");
         let shift = Vector::new(0.3217, -0.0411);
         let moved = foil.body_fitted_ghosts(dx, shift, 0.0, 4.0 * dx);
         assert_eq!(moved.len(), ghosts.len());

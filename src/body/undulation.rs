@@ -437,6 +437,26 @@ impl Midline {
         PointMotion { pos, vel, acc }
     }
 
+    /// The area ratio J = 1 − κ(s) η of the map (s, η) ↦ r(s) + η n(s) (spec §10): with the
+    /// midline inextensible, ∂r/∂s = t and ∂n/∂s = −κ t, so a material element ds dη covers
+    /// (1 − κ η) ds dη. κ = h_ss / c on the tabulated segment (h_ss from its two nodes' slopes,
+    /// c = √(1 − h_s²)); 1 beyond the ends, where the map extends the end tangents rigidly. A
+    /// ghost stands for V_j = V_j⁰ J: on the convex side of a bend its row spreads out, on the
+    /// concave side it crowds, and its volume follows.
+    pub fn area_ratio(&self, s: Real, eta: Real) -> Real {
+        let ds = self.length / MIDLINE_SEGMENTS as Real;
+        let u = s / ds;
+        if !(0.0..=MIDLINE_SEGMENTS as Real).contains(&u) {
+            return 1.0;
+        }
+        let n = (u.floor() as usize).min(MIDLINE_SEGMENTS - 1);
+        let w = u - n as Real;
+        let (a, b) = (&self.nodes[n], &self.nodes[n + 1]);
+        let slope = a.slope[0] + w * (b.slope[0] - a.slope[0]);
+        let kappa = (b.slope[0] - a.slope[0]) / ds / (1.0 - slope * slope).sqrt();
+        1.0 - kappa * eta
+    }
+
     /// The body length.
     pub fn length(&self) -> Real {
         self.length
@@ -568,6 +588,38 @@ mod tests {
             assert!(((pb.pos - pa.pos) / (2.0 * e) - pm.vel).norm() < 1e-5);
             assert!(((pb.vel - pa.vel) / (2.0 * e) - pm.acc).norm() < 1e-3);
         }
+    }
+
+    /// The area ratio is the map's Jacobian: the cross product of its finite-difference
+    /// derivatives in s and η, at points on both sides of a bent midline.
+    #[test]
+    fn the_area_ratio_is_the_jacobian_of_the_map() {
+        let u = saithe();
+        let st = u.initial_state();
+        let mut m = Midline::new(1.0);
+        m.fill(&u.wave_time(&st, 1.37));
+        let e = 1e-4;
+        let mut bent = 0.0_f64;
+        for &(s, eta) in &[
+            (0.3, 0.04),
+            (0.55, -0.05),
+            (0.7, 0.03),
+            (0.9, -0.01),
+            (0.93, 0.01),
+        ] {
+            let ds = (m.point(s + e, eta).pos - m.point(s - e, eta).pos) / (2.0 * e);
+            let de = (m.point(s, eta + e).pos - m.point(s, eta - e).pos) / (2.0 * e);
+            let jac = ds.x * de.y - ds.y * de.x;
+            let j = m.area_ratio(s, eta);
+            assert!((j - jac).abs() < 2e-3, "s {s} eta {eta}: {j} against {jac}");
+            bent = bent.max((j - 1.0).abs());
+        }
+        assert!(
+            bent > 0.02,
+            "the test points should sit where the midline bends"
+        );
+        assert_eq!(m.area_ratio(1.02, 0.01), 1.0);
+        assert_eq!(m.area_ratio(-0.01, 0.01), 1.0);
     }
 
     #[test]

@@ -211,9 +211,10 @@ fn cruise_metrics(scene: &Scene, periods: &[PeriodMean], metrics: &mut Metrics) 
     u
 }
 
-/// The slip ratio U/(λ f) that `fish_free` converges to at Re_w = λ f L/ν = 500 (0.168 at 40 and
-/// at 45 per L, docs/swimming.md): the reference of `fish_control`, which swims at the same Re_w.
-pub const CONVERGED_SLIP_RATIO: Real = 0.168;
+/// The slip ratio U/(λ f) of `fish_free` at Re_w = λ f L/ν = 500, at its finest resolution run
+/// with the current ghosts (0.176 at 40 per L, 0.173 at 30, still rising by under 2 % a step;
+/// docs/swimming.md): the reference of `fish_control`, which swims at the same Re_w.
+pub const CONVERGED_SLIP_RATIO: Real = 0.176;
 
 /// `fish_control`: the metrics of [`fish_free`] (cruise over the last complete period, slip ratio,
 /// Strouhal number, …) and `slip_ratio_rel_diff`, |U/(λ f) − s|/s against the converged slip ratio

@@ -64,7 +64,7 @@ pub const CASES: &[(&str, &str)] = &[
     ),
     (
         "fish_control",
-        "the control fish (L = 1, T = 1, Re_w 500): periodic cruise and its slip ratio against fish_free's converged 0.168 at the same Re_w (docs/swimming.md)",
+        "the control fish (L = 1, T = 1, Re_w 500): periodic cruise and its slip ratio against fish_free's 0.176 at 40 per L at the same Re_w (docs/swimming.md)",
     ),
     (
         "fish_surface",

@@ -50,8 +50,12 @@ pub struct Boundary {
     owner: Vec<u32>,
     /// World positions of the ghosts.
     pub pos: Vec<Vector>,
-    /// The volume V_j each ghost stands for (its layer spacing; Δx² on the lattice).
+    /// The volume V_j each ghost stands for (its layer spacing; Δx² on the lattice), now: an
+    /// undulating solid's ghosts take their straight-body volume times the deformation's area
+    /// ratio ([`Deformation::area_ratio`]).
     pub volume: Vec<Real>,
+    /// The ghosts' volumes in the solid's layout at t = 0 (straight for an undulating body).
+    volume0: Vec<Real>,
     /// Ghost velocities u_j (solid motion plus surface velocity).
     pub vel: Vec<Vector>,
     /// Ghost accelerations a_j.
@@ -97,6 +101,7 @@ impl Boundary {
             owner: Vec::new(),
             pos: Vec::new(),
             volume: Vec::new(),
+            volume0: Vec::new(),
             vel: Vec::new(),
             acc: Vec::new(),
             no_slip: Vec::new(),
@@ -132,8 +137,8 @@ impl Boundary {
             b.outlines.push(outline);
             let deform = body.undulation.map(|u| {
                 // Material coordinates (s, η): body frame from the head. The centre of mass of a
-                // deforming solid is its ghosts' centroid (weighted by their volumes; equal on
-                // the NACA layouts, see deformation.rs).
+                // deforming solid is its ghosts' centroid weighted by their volumes, here and in
+                // the recoil correction (deformation.rs).
                 let rot = Rotation::new(body.initial.angle);
                 let material: Vec<Vector> = s
                     .ghosts
@@ -141,11 +146,12 @@ impl Boundary {
                     .map(|g| rot.apply_inverse(g - body.initial.pos) - u.head)
                     .collect();
                 body.initial.pos = s.centre();
-                Deformation::new(u, material, body.dofs[2].is_free())
+                Deformation::new(u, material, &s.ghost_volumes, body.dofs[2].is_free())
             });
             for (g, v) in s.ghosts.iter().zip(&s.ghost_volumes) {
                 b.offset.push(g - body.initial.pos);
                 b.volume.push(*v);
+                b.volume0.push(*v);
                 b.owner.push(k as u32);
                 b.no_slip.push(body.wall == WallCondition::NoSlip);
                 b.mirror.push(body.ghost_pressure == GhostPressure::Mirror);
@@ -211,7 +217,8 @@ impl Boundary {
     /// u_j = V_c + ω × (r_j − r_c) + surface velocity, a_j = a_c + α × (r_j − r_c) − ω² (r_j − r_c)
     /// (spec §7). A deforming solid's ghost (spec §10) sits at arm R(θ) Q_j with
     /// u_j = V_c + ω × arm + R(θ) W_j and a_j = a_c + α × arm − ω² arm + 2ω × R(θ) W_j + R(θ) A_j,
-    /// (Q, W, A) its corrected deformation ([`Deformation::evaluate`]).
+    /// (Q, W, A) its corrected deformation ([`Deformation::evaluate`]), and volume
+    /// V_j = V_j⁰ (1 − κ η_j), the deformation's area ratio at its material point.
     pub fn place(&mut self) {
         let t = self.time;
         for d in self.deform.iter_mut().flatten() {
@@ -222,18 +229,21 @@ impl Boundary {
         let owner = &self.owner;
         let deform = &self.deform;
         let ranges = &self.ranges;
+        let volume0 = &self.volume0;
         self.pos
             .par_iter_mut()
             .zip(self.vel.par_iter_mut())
             .zip(self.acc.par_iter_mut())
+            .zip(self.volume.par_iter_mut())
             .enumerate()
             .with_min_len(1024)
-            .for_each(|(g, ((x, u), a))| {
+            .for_each(|(g, (((x, u), a), v))| {
                 let k = owner[g] as usize;
                 let s = &solids[k];
                 let st = &s.state;
                 if let Some(d) = &deform[k] {
                     let m = d.motion(g - ranges[k].start);
+                    *v = volume0[g] * d.area_ratio(g - ranges[k].start);
                     let rot = Rotation::new(st.angle);
                     let arm = rot.apply(m.pos);
                     let w = rot.apply(m.vel);
@@ -586,5 +596,40 @@ impl Boundary {
                     .add(phase, dt, thrust, speed, s.loads.power);
             }
         }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::scene::Scene;
+
+    /// An undulating body's ghosts take their volumes from the deformation's area ratio: on a
+    /// bent fish they differ from the straight body's by more than 1 % on the outer rows, while
+    /// their sum, the body's area, stays what it was (the rows come in pairs at ±η, whose ratios
+    /// 1 ∓ κη add up to 2).
+    #[test]
+    fn a_bent_fishs_ghost_volumes_follow_its_area() {
+        let scene = Scene::load("fish_free", &["resolution.particles=40".into()]).unwrap();
+        let mut b = Boundary::new(&scene.solids()).unwrap();
+        let straight: Real = b.volume.iter().sum();
+        b.time = 1.3;
+        b.place();
+        let bent: Real = b.volume.iter().sum();
+        assert!(
+            (bent / straight - 1.0).abs() < 1e-12,
+            "{bent} against {straight}"
+        );
+        let most = b
+            .volume
+            .iter()
+            .zip(&b.volume0)
+            .map(|(v, v0)| (v / v0 - 1.0).abs())
+            .fold(0.0, Real::max);
+        assert!(
+            most > 0.01 && most < 0.5,
+            "largest change of a ghost's volume {most}"
+        );
     }
 }

@@ -3,13 +3,14 @@
 //! acceleration, after the recoil correction.
 //!
 //! Recoil correction. The raw deformation p_i(t) (body frame, [`Midline::point`]) moves the ghosts'
-//! centroid c and carries an angular momentum about it. Relative to the centroid,
-//! q_i = p_i − c, w_i = ṗ_i − ċ, a'_i = p̈_i − c̈, so Σ q_i = Σ w_i = 0: no linear momentum (the
-//! ghosts have equal masses). With J = Σ |q_i|² and L = Σ q_i × w_i, the frame turns at
+//! centroid c = Σ m_i p_i / Σ m_i (m_i the ghost's share of the mass, its volume in the straight
+//! body) and carries an angular momentum about it. Relative to the centroid,
+//! q_i = p_i − c, w_i = ṗ_i − ċ, a'_i = p̈_i − c̈, so Σ m_i q_i = Σ m_i w_i = 0: no linear
+//! momentum. With J = Σ m_i |q_i|² and L = Σ m_i q_i × w_i, the frame turns at
 //! ω_d = −L/J (θ_d = ∫ ω_d dt, integrated in the solver's stages), and the corrected motion
 //! Q_i = R(θ_d) q_i, W_i = R(θ_d)(w_i + ω_d ẑ × q_i),
 //! A_i = R(θ_d)(a'_i + 2 ω_d ẑ × w_i + α_d ẑ × q_i − ω_d² q_i)
-//! has Σ Q_i × W_i = L + ω_d J = 0. The rigid DOFs then move the corrected shape: the free ones by
+//! has Σ m_i Q_i × W_i = L + ω_d J = 0. The rigid DOFs then move the corrected shape: the free ones by
 //! the fluid's loads alone. The angular part applies only when the angle DOF is free (a fixed or
 //! prescribed angle holds the frame, as in the published surge-only set-up).
 
@@ -108,12 +109,18 @@ pub struct Deformation {
     /// The correction of the last evaluation.
     pub recoil: Recoil,
     material: Vec<Vector>,
+    /// Per ghost: its share of the body's mass (its volume over the mean volume), the weight of
+    /// the centroid and of the recoil sums.
+    weight: Vec<Real>,
     midline: Midline,
     /// The corrected midline r(s), 0 ≤ s ≤ L, relative to the centroid in the body axes, at
     /// [`CENTRELINE_SEGMENTS`] + 1 points (placed like the ghosts' Q).
     centreline: Vec<Vector>,
     /// Body-frame (Q, W, A) per ghost after the last evaluation.
     motion: Vec<PointMotion>,
+    /// Per ghost: the deformation's area ratio J = 1 − κ η at the last evaluation
+    /// ([`Midline::area_ratio`]); its volume is J times its volume in the straight body.
+    area: Vec<Real>,
     /// The uncorrected ghosts' centroid and its velocity at the last evaluation (body axes).
     centroid: (Vector, Vector),
     j0: Real,
@@ -122,9 +129,21 @@ pub struct Deformation {
 }
 
 impl Deformation {
-    /// The deformation of a solid whose ghosts have material coordinates `material` (s, η).
-    pub fn new(undulation: Undulation, material: Vec<Vector>, turns: bool) -> Self {
+    /// The deformation of a solid whose ghosts have material coordinates `material` (s, η) and
+    /// volumes `volume` in the straight body (the mass each stands for).
+    pub fn new(
+        undulation: Undulation,
+        material: Vec<Vector>,
+        volume: &[Real],
+        turns: bool,
+    ) -> Self {
         let n = material.len();
+        let mean = volume.iter().sum::<Real>() / n.max(1) as Real;
+        let weight = if mean > 0.0 && volume.len() == n {
+            volume.iter().map(|v| v / mean).collect()
+        } else {
+            vec![1.0; n]
+        };
         let mut d = Deformation {
             undulation,
             state: DeformationState {
@@ -134,9 +153,11 @@ impl Deformation {
             turns,
             recoil: Recoil::default(),
             material,
+            weight,
             midline: Midline::new(undulation.length),
             centreline: vec![Vector::zeros(); CENTRELINE_SEGMENTS + 1],
             motion: vec![PointMotion::default(); n],
+            area: vec![1.0; n],
             centroid: (Vector::zeros(), Vector::zeros()),
             j0: 1.0,
             angle_start: 0.0,
@@ -149,7 +170,11 @@ impl Deformation {
     }
 
     fn second_moment(&self) -> Real {
-        self.motion.iter().map(|m| m.pos.norm_squared()).sum()
+        self.motion
+            .iter()
+            .zip(&self.weight)
+            .map(|(m, w)| w * m.pos.norm_squared())
+            .sum()
     }
 
     /// Places the deformation at time t: fills [`Self::motion`] with the corrected body-frame
@@ -159,23 +184,30 @@ impl Deformation {
         self.midline.fill(&w);
         let n = self.material.len().max(1) as Real;
         let (mut c, mut cv, mut ca) = (Vector::zeros(), Vector::zeros(), Vector::zeros());
-        for (m, x) in self.motion.iter_mut().zip(&self.material) {
+        for (((m, a), x), &wt) in self
+            .motion
+            .iter_mut()
+            .zip(&mut self.area)
+            .zip(&self.material)
+            .zip(&self.weight)
+        {
             *m = self.midline.point(x.x, x.y);
-            c += m.pos;
-            cv += m.vel;
-            ca += m.acc;
+            *a = self.midline.area_ratio(x.x, x.y);
+            c += wt * m.pos;
+            cv += wt * m.vel;
+            ca += wt * m.acc;
         }
         let (c, cv, ca) = (c / n, cv / n, ca / n);
         self.centroid = (c, cv);
         let (mut j, mut dj, mut l, mut dl) = (0.0, 0.0, 0.0, 0.0);
-        for m in &mut self.motion {
+        for (m, &wt) in self.motion.iter_mut().zip(&self.weight) {
             m.pos -= c;
             m.vel -= cv;
             m.acc -= ca;
-            j += m.pos.norm_squared();
-            dj += 2.0 * m.pos.dot(&m.vel);
-            l += cross(m.pos, m.vel);
-            dl += cross(m.pos, m.acc);
+            j += wt * m.pos.norm_squared();
+            dj += 2.0 * wt * m.pos.dot(&m.vel);
+            l += wt * cross(m.pos, m.vel);
+            dl += wt * cross(m.pos, m.acc);
         }
         let j = j.max(Real::MIN_POSITIVE);
         let (omega, alpha) = if self.turns {
@@ -222,6 +254,12 @@ impl Deformation {
     #[inline]
     pub fn motion(&self, i: usize) -> &PointMotion {
         &self.motion[i]
+    }
+
+    /// The area ratio J of this solid's ghost `i` at the last evaluation (its volume's factor).
+    #[inline]
+    pub fn area_ratio(&self, i: usize) -> Real {
+        self.area[i]
     }
 
     /// Sets an input's target from time t on (ramped).
@@ -309,7 +347,8 @@ mod tests {
                 }
             }
         }
-        Deformation::new(und, material, turns)
+        let volume = vec![1.0; material.len()];
+        Deformation::new(und, material, &volume, turns)
     }
 
     #[test]
@@ -335,6 +374,33 @@ mod tests {
                 "angular momentum {l} (scale {scale})"
             );
             assert!(d.recoil.omega != 0.0 || t < 0.2);
+        }
+    }
+
+    /// Ghosts of unequal volume: the momentum that vanishes is the volume-weighted one.
+    #[test]
+    fn unequal_ghosts_carry_no_weighted_momentum() {
+        let base = fish(true);
+        let n = base.material.len();
+        let volume: Vec<Real> = (0..n).map(|i| 0.5 + (i % 5) as Real * 0.3).collect();
+        let mut d = Deformation::new(base.undulation, base.material.clone(), &volume, true);
+        d.set_input(UndulationInput::Bias, 0.4, 0.3);
+        for &t in &[0.4, 0.77, 1.3] {
+            d.evaluate(t);
+            let (mut p, mut l, mut scale) = (Vector::zeros(), 0.0, 0.0);
+            let mut c = Vector::zeros();
+            for (m, v) in d.motion.iter().zip(&volume) {
+                p += *v * m.vel;
+                c += *v * m.pos;
+                l += v * cross(m.pos, m.vel);
+                scale += v * m.vel.norm() * m.pos.norm();
+            }
+            assert!(p.norm() < 1e-12 * n as Real, "linear momentum {p:?}");
+            assert!(c.norm() < 1e-12 * n as Real, "centroid {c:?}");
+            assert!(l.abs() < 1e-12 * scale.max(1.0), "angular momentum {l}");
+            // The unweighted sums do not vanish: the weights are what the test checks.
+            let q: Vector = d.motion.iter().map(|m| m.vel).sum();
+            assert!(q.norm() > 1e-6, "the test's volumes should matter");
         }
     }
 
