@@ -416,10 +416,7 @@ impl Midline {
     /// The motion of the material point (s, η) from the deformation: r(s) + η n(s), extended along
     /// the end tangents for s outside [0, L] (ghosts just off the head and the tail).
     pub fn point(&self, s: Real, eta: Real) -> PointMotion {
-        let ds = self.length / MIDLINE_SEGMENTS as Real;
-        let u = (s / ds).clamp(0.0, MIDLINE_SEGMENTS as Real);
-        let n = (u.floor() as usize).min(MIDLINE_SEGMENTS - 1);
-        let w = u - n as Real;
+        let (ds, u, n, w) = self.segment(s);
         let (a, b) = (&self.nodes[n], &self.nodes[n + 1]);
         let lerp = |p: Jet, q: Jet| [0, 1, 2].map(|k| p[k] + w * (q[k] - p[k]));
         let x = lerp(a.x, b.x);
@@ -444,17 +441,24 @@ impl Midline {
     /// ghost stands for V_j = V_j⁰ J: on the convex side of a bend its row spreads out, on the
     /// concave side it crowds, and its volume follows.
     pub fn area_ratio(&self, s: Real, eta: Real) -> Real {
-        let ds = self.length / MIDLINE_SEGMENTS as Real;
-        let u = s / ds;
-        if !(0.0..=MIDLINE_SEGMENTS as Real).contains(&u) {
+        let (ds, u, n, w) = self.segment(s);
+        if u != s / ds {
+            // Beyond the ends (u was clamped).
             return 1.0;
         }
-        let n = (u.floor() as usize).min(MIDLINE_SEGMENTS - 1);
-        let w = u - n as Real;
         let (a, b) = (&self.nodes[n], &self.nodes[n + 1]);
         let slope = a.slope[0] + w * (b.slope[0] - a.slope[0]);
         let kappa = (b.slope[0] - a.slope[0]) / ds / (1.0 - slope * slope).sqrt();
         1.0 - kappa * eta
+    }
+
+    /// The table's segment at s: (segment length ds, u = s/ds clamped to the table, the segment's
+    /// first node n, the weight u − n of its second).
+    fn segment(&self, s: Real) -> (Real, Real, usize, Real) {
+        let ds = self.length / MIDLINE_SEGMENTS as Real;
+        let u = (s / ds).clamp(0.0, MIDLINE_SEGMENTS as Real);
+        let n = (u.floor() as usize).min(MIDLINE_SEGMENTS - 1);
+        (ds, u, n, u - n as Real)
     }
 
     /// The body length.
