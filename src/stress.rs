@@ -454,7 +454,7 @@ fn recorded(name: &str) -> Option<(Claim, Claim)> {
         "fish_frequency_switching" => (stable(0.008, 0.029), stable(0.017, 0.054)),
         "fish_bias_max" => (stable(0.012, 0.041), stable(0.019, 0.14)),
         "fish_step_tenth" => (stable(0.0028, 0.0093), stable(0.0098, 0.034)),
-        "fish_step_hundredfold" => (stable(0.0076, 0.033), stable(0.013, 0.14)),
+        "fish_step_hundredfold" => (stable(0.0096, 0.033), stable(0.013, 0.14)),
         "dam_break_impact" => (stable(0.022, 0.09), stable(0.055, 0.16)),
         // Amplitude and frequency at their upper bounds, wavelength at its lower bound: the
         // fastest and most bent corners (docs/stability.md).

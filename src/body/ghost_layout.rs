@@ -54,6 +54,30 @@ fn pieces(length: Real, dx: Real) -> (usize, Real) {
     (n, length / n as Real)
 }
 
+/// The chord fraction past the thickest section from which the midline rows begin: of the
+/// ghost columns s = (k + ½)Δx of a NACA profile, the first past 0.3 c where y_t(s) < Δx/2
+/// ([`Shape::body_fitted_ghosts`]), as a body-frame chord position; `None` for other shapes
+/// and for a profile thick enough to the trailing edge.
+pub fn naca_thin_rear(shape: &Shape, dx: Real) -> Option<Real> {
+    let Shape::Naca {
+        chord,
+        thickness,
+        closed_trailing_edge,
+        ..
+    } = shape
+    else {
+        return None;
+    };
+    (0..(chord / dx).ceil() as usize)
+        .map(|k| (k as Real + 0.5) * dx)
+        .take_while(|s| s < chord)
+        .find(|s| {
+            *s > 0.3 * chord
+                && naca_half_thickness(s / chord, *chord, *thickness, *closed_trailing_edge)
+                    < 0.5 * dx
+        })
+}
+
 impl Shape {
     /// Body-fitted ghosts of the shape placed at `position` with `angle`, no deeper than `depth`
     /// (module doc):
@@ -172,7 +196,7 @@ fn box_layers(half: Vector, dx: Real, depth: Real, put: &mut impl FnMut(Vector, 
 }
 
 /// Distance from `p` to the segment a–b.
-fn segment_distance(p: Vector, a: Vector, b: Vector) -> Real {
+pub(crate) fn segment_distance(p: Vector, a: Vector, b: Vector) -> Real {
     let e = b - a;
     let t = ((p - a).dot(&e) / e.norm_squared().max(Real::MIN_POSITIVE)).clamp(0.0, 1.0);
     (p - (a + t * e)).norm()
@@ -278,6 +302,32 @@ mod tests {
     /// Whether two point sets are the same up to order (within `tol`).
     fn same_points(a: &[Vector], b: &[Vector], tol: Real) -> bool {
         a.len() == b.len() && a.iter().all(|p| b.iter().any(|q| (p - q).norm() < tol))
+    }
+
+    /// The thin rear starts at the first midline column past the thickest section, and from
+    /// there to the trailing edge every column is a midline row; only NACA profiles have one.
+    #[test]
+    fn the_thin_rear_starts_at_the_first_midline_column() {
+        for (dx, t) in [(0.05, 0.12), (1.0 / 30.0, 0.12), (0.025, 0.12), (0.05, 0.2)] {
+            let foil = Shape::naca(1.0, t, false, 200);
+            let ghosts = foil.body_fitted_ghosts(dx, Vector::zeros(), 0.0, 4.0 * dx);
+            let start = naca_thin_rear(&foil, dx).unwrap();
+            let midline: Vec<Real> = ghosts
+                .pos
+                .iter()
+                .filter(|g| g.y == 0.0 && g.x > 0.3)
+                .map(|g| g.x)
+                .collect();
+            let first = midline.iter().copied().fold(Real::INFINITY, Real::min);
+            assert!(
+                (first - start).abs() < 1e-12,
+                "dx {dx}: {first} against {start}"
+            );
+            let behind = ghosts.pos.iter().filter(|g| g.x >= start - 1e-12);
+            assert!(behind.clone().all(|g| g.y == 0.0), "dx {dx}");
+            assert_eq!(behind.count(), midline.len());
+        }
+        assert_eq!(naca_thin_rear(&Shape::Circle { radius: 0.5 }, 0.05), None);
     }
 
     /// The NACA layout: the outermost ghost of each column lies Δx/2 inside the surface, the

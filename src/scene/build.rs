@@ -3,7 +3,9 @@
 use super::packing::{pack, FrozenSolids, PackingReport, BAND};
 use super::vortex::TaylorVortex;
 use super::{InitialFlow, Region, Scene};
-use crate::math::{Real, Vector, PI};
+use crate::body::ghost_layout::{naca_thin_rear, segment_distance};
+use crate::body::Shape;
+use crate::math::{Real, Rotation, Vector, PI};
 use crate::solver::{Pipeline, RelaxationZone, SolidPasses, SolverConfig};
 use crate::sph::eos;
 use crate::sph::momentum::TensileControl;
@@ -357,22 +359,49 @@ impl Scene {
             .flat_map(|s| s.ghost_volumes.iter().copied())
             .collect();
         let distance = |x: Vector| nearest_surface(placed.iter(), x);
-        // The band is measured from the rigid solids whose ghosts are off the fluid's lattice
+        // The band is measured from the solids whose ghosts are off the fluid's lattice
         // (`scene::packing`): next to a solid on the lattice the fluid conforms already.
         let frame = self.lattice_frame();
-        let packed: Vec<bool> = self
-            .body
+        let packed: Vec<bool> = setups
             .iter()
-            .zip(&setups)
-            .map(|(b, s)| b.undulation.is_none() && !ghosts_on_the_lattice(s, &frame, dx))
+            .map(|s| !ghosts_on_the_lattice(s, &frame, dx))
             .collect();
-        let rigid: Vec<_> = placed
+        let fitted: Vec<_> = placed
             .iter()
             .zip(&packed)
             .filter(|(_, &p)| p)
             .map(|(s, _)| s)
             .collect();
-        let rigid_distance = |x: Vector| nearest_surface(rigid.iter().copied(), x);
+        let fitted_distance = |x: Vector| nearest_surface(fitted.iter().copied(), x);
+        // Beside the rear of a NACA profile thinner than Δx the fluid keeps its lattice
+        // (`scene::packing`): the chord from the first midline row to the trailing edge.
+        let thin_rears: Vec<(Vector, Vector)> = placed
+            .iter()
+            .zip(&packed)
+            .filter_map(|(s, &p)| match s {
+                super::bodies::Placed::Shape {
+                    shape,
+                    origin,
+                    angle,
+                } if p => {
+                    let start = naca_thin_rear(shape, dx)?;
+                    let Shape::Naca { chord, .. } = shape else {
+                        return None;
+                    };
+                    let rot = Rotation::new(*angle);
+                    Some((
+                        origin + rot.apply(Vector::new(start, 0.0)),
+                        origin + rot.apply(Vector::new(*chord, 0.0)),
+                    ))
+                }
+                _ => None,
+            })
+            .collect();
+        let beside_thin_rear = |x: Vector| {
+            thin_rears
+                .iter()
+                .any(|(a, b)| segment_distance(x, *a, *b) < BAND * dx)
+        };
         // Next to a packed solid the lattice keeps every point outside it, not only those Δx/2
         // clear: a lattice cell belongs to the fluid where its centre does, so the fluid near
         // the surface has as many particles as its area holds. Dropping the points within Δx/2
@@ -390,7 +419,12 @@ impl Scene {
         let (mut points, movable): (Vec<Vector>, Vec<bool>) = points
             .iter()
             .zip(&free)
-            .map(|(x, f)| (*x, !f && rigid_distance(*x) < BAND * dx))
+            .map(|(x, f)| {
+                (
+                    *x,
+                    !f && fitted_distance(*x) < BAND * dx && !beside_thin_rear(*x),
+                )
+            })
             .filter(|(x, m)| *m || self.clear_of_solids(*x, &placed))
             .unzip();
         let d = &self.domain;
@@ -585,6 +619,9 @@ impl Scene {
 #[cfg(test)]
 #[allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 mod tests {
+    use super::{naca_thin_rear, segment_distance, Shape, BAND};
+    use crate::math::{Rotation, Vector};
+    use crate::scene::bodies::Placed;
     use crate::scene::{Scene, BUILTIN_SCENES};
 
     /// The body-fitted layout (the default): every ghost lies inside its solid, the fluid Δx/2 or
@@ -717,6 +754,58 @@ mod tests {
             assert_eq!(r.relaxed, 0, "{name}: {r:?}");
             let placed: Vec<_> = s.body.iter().map(|b| b.placed()).collect();
             assert_eq!(p.pos, s.lattice_points(&placed), "{name}");
+        }
+    }
+
+    /// Beside the fish the fluid is packed to the body-fitted ghosts, but for the band around its
+    /// rear thinner than Δx, where it keeps its lattice (`scene::packing`); every particle keeps
+    /// Δx/2 from the profile.
+    #[test]
+    fn the_fluid_beside_a_fish_is_packed_but_at_its_thin_rear() {
+        let dx = Scene::load("fish_free", &[]).unwrap().dx();
+        for y in [0.0, dx / 3.0] {
+            let s = Scene::load("fish_free", &[format!("body.position=[1.11,{y}]")]).unwrap();
+            let (p, r) = s.particles_and_packing();
+            assert!(r.relaxed > 0, "{r:?}");
+            // Beside the section thinner than 2Δx the fluid of the far side lies in the support
+            // (as in the solver's shifting): the worst residual stays there, capped by the move.
+            assert!(r.residual_after <= 0.6 * r.residual_before, "{r:?}");
+            let placed = s.body[0].placed();
+            let Placed::Shape {
+                shape,
+                origin,
+                angle,
+            } = &placed
+            else {
+                panic!("the fish is a shape");
+            };
+            let rot = Rotation::new(*angle);
+            let start = naca_thin_rear(shape, dx).unwrap();
+            let Shape::Naca { chord, .. } = shape else {
+                panic!("the fish is a NACA profile");
+            };
+            let (a, b) = (
+                origin + rot.apply(Vector::new(start, 0.0)),
+                origin + rot.apply(Vector::new(*chord, 0.0)),
+            );
+            let frame = s.lattice_frame();
+            let mut beside = 0;
+            let mut moved = 0;
+            for x in &p.pos {
+                assert!(placed.signed_distance(*x) >= 0.5 * dx * (1.0 - 1e-6));
+                let on = frame.contains(*x, dx);
+                // Held within BAND of the rear; a packed particle moves by Δx at most.
+                if segment_distance(*x, a, b) < (BAND - 1.0) * dx {
+                    assert!(on, "{x:?} beside the thin rear moved");
+                    beside += 1;
+                } else if !on {
+                    moved += 1;
+                }
+            }
+            assert!(
+                beside > 0 && moved <= r.relaxed && moved > r.relaxed * 9 / 10,
+                "{beside}, {moved}, {r:?}"
+            );
         }
     }
 

@@ -12,15 +12,19 @@
 //! uniform lattice (−∇∇W(0) = 5α/h²), and κ = 0.4 < 1 keeps the simultaneous update stable.
 //! Steps are capped at Δx/10 and the whole move at Δx; a particle keeps at least Δx/2 from every
 //! solid surface. Relaxed are
-//! the particles within [`BAND`] of a rigid solid whose ghosts are off the fluid lattice (next to a
+//! the particles within [`BAND`] of a solid whose ghosts are off the fluid lattice (next to a
 //! solid on the lattice, such as walls aligned with it, the fluid conforms as placed and is not
-//! moved) and more than the support 2h from a free boundary
-//! of the fluid regions (a boundary point neither by a solid nor on a periodic edge), whose support
-//! the packing would otherwise pull outwards. Near an undulating body the fluid keeps its lattice:
-//! its rear is thinner than Δx, and the fluid on its two sides, which the solver keeps apart
-//! (`sph::visibility`), would count in each other's kernel sums and push off the tail (by up to
-//! 1.1 Δx at 20 per L, measured). The residual is max_i h |∇Γ_i| over the relaxed particles (0 on
-//! a perfect lattice).
+//! moved) and more than the support 2h from a free boundary of the fluid regions (a boundary
+//! point neither by a solid nor on a periodic edge), whose support the packing would otherwise
+//! pull outwards. An undulating body is packed as it lies at t = 0 (straight, its wave ramped
+//! in), but for the band of [`BAND`] around the rear of a NACA profile thinner than Δx (from the
+//! first midline ghost row past 0.3 c to the trailing edge, `body::ghost_layout::naca_thin_rear`),
+//! where the fluid keeps its lattice: there the fluid on the two sides, which the solver keeps
+//! apart (`sph::visibility`), would count in each other's kernel sums and push off the tail (by
+//! up to 1.1 Δx at 20 per L, measured). Beside a section thinner than 2Δx the far side's fluid
+//! still lies in the support (as in the solver's shifting), and the residual there stays about
+//! half of its start (at the move's cap). The residual is max_i h |∇Γ_i| over the relaxed
+//! particles (0 on a perfect lattice).
 
 use serde::Serialize;
 
