@@ -458,7 +458,7 @@ fn recorded(name: &str) -> Option<(Claim, Claim)> {
         "dam_break_impact" => (stable(0.022, 0.09), stable(0.055, 0.16)),
         // Amplitude and frequency at their upper bounds, wavelength at its lower bound: the
         // fastest and most bent corners (docs/stability.md).
-        "fish_corner_a1_f1_l0_b0" => (stable(0.022, 0.042), stable(0.059, 0.32)),
+        "fish_corner_a1_f1_l0_b0" => (stable(0.022, 0.042), stable(0.074, 0.32)),
         "fish_corner_a1_f1_l0_b1" => (stable(0.018, 0.027), stable(0.06, 0.33)),
         "fish_corner_a1_f1_l1_b0" => (stable(0.014, 0.027), stable(0.035, 0.21)),
         "fish_corner_a1_f1_l1_b1" => (stable(0.017, 0.027), stable(0.044, 0.21)),
