@@ -54,11 +54,23 @@ fn pieces(length: Real, dx: Real) -> (usize, Real) {
     (n, length / n as Real)
 }
 
-/// The chord fraction past the thickest section from which the midline rows begin: of the
-/// ghost columns s = (k + ½)Δx of a NACA profile, the first past 0.3 c where y_t(s) < Δx/2
-/// ([`Shape::body_fitted_ghosts`]), as a body-frame chord position; `None` for other shapes
-/// and for a profile thick enough to the trailing edge.
-pub fn naca_thin_rear(shape: &Shape, dx: Real) -> Option<Real> {
+/// The ghost columns of a NACA profile of chord c: the chord positions s = (k + ½)Δx < c
+/// ([`Shape::body_fitted_ghosts`]).
+fn naca_columns(chord: Real, dx: Real) -> impl Iterator<Item = Real> {
+    (0..(chord / dx).ceil() as usize)
+        .map(move |k| (k as Real + 0.5) * dx)
+        .take_while(move |s| *s < chord)
+}
+
+/// Whether a NACA column of half-thickness y_t is thinner than Δx and holds one midline ghost.
+fn is_midline_column(y_t: Real, dx: Real) -> bool {
+    y_t < 0.5 * dx
+}
+
+/// The rear of a NACA profile thinner than Δx, as the body-frame chord interval [s₀, c] from
+/// the first midline column past 0.3 c ([`Shape::body_fitted_ghosts`]) to the trailing edge;
+/// `None` for other shapes and for a profile thick enough to the trailing edge.
+pub fn naca_thin_rear(shape: &Shape, dx: Real) -> Option<(Real, Real)> {
     let Shape::Naca {
         chord,
         thickness,
@@ -68,14 +80,15 @@ pub fn naca_thin_rear(shape: &Shape, dx: Real) -> Option<Real> {
     else {
         return None;
     };
-    (0..(chord / dx).ceil() as usize)
-        .map(|k| (k as Real + 0.5) * dx)
-        .take_while(|s| s < chord)
+    naca_columns(*chord, dx)
         .find(|s| {
             *s > 0.3 * chord
-                && naca_half_thickness(s / chord, *chord, *thickness, *closed_trailing_edge)
-                    < 0.5 * dx
+                && is_midline_column(
+                    naca_half_thickness(s / chord, *chord, *thickness, *closed_trailing_edge),
+                    dx,
+                )
         })
+        .map(|start| (start, *chord))
 }
 
 impl Shape {
@@ -116,12 +129,7 @@ impl Shape {
                 closed_trailing_edge,
                 ..
             } => {
-                let columns = (chord / dx).ceil() as usize;
-                for k in 0..columns {
-                    let s = (k as Real + 0.5) * dx;
-                    if s >= *chord {
-                        break;
-                    }
+                for s in naca_columns(*chord, dx) {
                     let y_t =
                         naca_half_thickness(s / chord, *chord, *thickness, *closed_trailing_edge);
                     // Each ghost stands for its layer of the column: Δx thick, but the
@@ -131,7 +139,7 @@ impl Shape {
                     // thinner than Δx keeps Δx² (a choice: a wall one row thick; with its
                     // true 2 y_t Δx the fluid of the two sides closed in on the thin tail and
                     // tripped the density guard there, docs/swimming.md).
-                    if y_t < 0.5 * dx {
+                    if is_midline_column(y_t, dx) {
                         put(Vector::new(s, 0.0), dx * dx);
                         continue;
                     }
@@ -311,7 +319,8 @@ mod tests {
         for (dx, t) in [(0.05, 0.12), (1.0 / 30.0, 0.12), (0.025, 0.12), (0.05, 0.2)] {
             let foil = Shape::naca(1.0, t, false, 200);
             let ghosts = foil.body_fitted_ghosts(dx, Vector::zeros(), 0.0, 4.0 * dx);
-            let start = naca_thin_rear(&foil, dx).unwrap();
+            let (start, end) = naca_thin_rear(&foil, dx).unwrap();
+            assert_eq!(end, 1.0);
             let midline: Vec<Real> = ghosts
                 .pos
                 .iter()

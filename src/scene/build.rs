@@ -4,7 +4,6 @@ use super::packing::{pack, FrozenSolids, PackingReport, BAND};
 use super::vortex::TaylorVortex;
 use super::{InitialFlow, Region, Scene};
 use crate::body::ghost_layout::{naca_thin_rear, segment_distance};
-use crate::body::Shape;
 use crate::math::{Real, Rotation, Vector, PI};
 use crate::solver::{Pipeline, RelaxationZone, SolidPasses, SolverConfig};
 use crate::sph::eos;
@@ -384,14 +383,11 @@ impl Scene {
                     origin,
                     angle,
                 } if p => {
-                    let start = naca_thin_rear(shape, dx)?;
-                    let Shape::Naca { chord, .. } = shape else {
-                        return None;
-                    };
+                    let (start, end) = naca_thin_rear(shape, dx)?;
                     let rot = Rotation::new(*angle);
                     Some((
                         origin + rot.apply(Vector::new(start, 0.0)),
-                        origin + rot.apply(Vector::new(*chord, 0.0)),
+                        origin + rot.apply(Vector::new(end, 0.0)),
                     ))
                 }
                 _ => None,
@@ -619,7 +615,7 @@ impl Scene {
 #[cfg(test)]
 #[allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 mod tests {
-    use super::{naca_thin_rear, segment_distance, Shape, BAND};
+    use super::{naca_thin_rear, segment_distance, BAND};
     use crate::math::{Rotation, Vector};
     use crate::scene::bodies::Placed;
     use crate::scene::{Scene, BUILTIN_SCENES};
@@ -780,13 +776,10 @@ mod tests {
                 panic!("the fish is a shape");
             };
             let rot = Rotation::new(*angle);
-            let start = naca_thin_rear(shape, dx).unwrap();
-            let Shape::Naca { chord, .. } = shape else {
-                panic!("the fish is a NACA profile");
-            };
+            let (start, end) = naca_thin_rear(shape, dx).unwrap();
             let (a, b) = (
                 origin + rot.apply(Vector::new(start, 0.0)),
-                origin + rot.apply(Vector::new(*chord, 0.0)),
+                origin + rot.apply(Vector::new(end, 0.0)),
             );
             let frame = s.lattice_frame();
             let mut beside = 0;
