@@ -320,10 +320,81 @@ pub fn cavity(
     Ok(())
 }
 
-/// `floating_body`: the draft (free-surface level far from the body minus the body's lowest
-/// point), averaged over the last fifth of the run, against Archimedes' ρ_s/ρ_f · height; the mean
-/// tilt from upright over that time, |θ − π round(θ/π)| (rad: a box released at an angle with its
-/// rotation free must come back); and the largest body speed.
+/// The still level of a tank's water from its volume: each particle stands for the area m_i/ρ_i
+/// spread over the Δx-wide strip [x_i − Δx/2, x_i + Δx/2], the bands `[a, b]` (world x) take the
+/// part of each strip that lies within them, and the level is the tank's bottom plus that volume
+/// over the bands' total width. On a lattice the strips tile the line, so a band of any width
+/// holds exactly its share of the water, and a particle that drifts across a band's edge moves its
+/// volume across gradually rather than all at once. The highest particle of each Δx-wide column
+/// (+ Δx/2), the former measure, read a column low by Δx wherever the shifting had moved its top
+/// particle sideways into the next one, and never high; whole particles counted by their centres
+/// move the level by Δx²/width each time one crosses an edge (docs/validation-studies.md,
+/// "Bodies at an angle"). Returns NaN where the bands hold no width.
+pub(super) fn volume_level(
+    bands: &[(Real, Real)],
+    dx: Real,
+    bottom: Real,
+    pos: &[Vector],
+    mass: &[Real],
+    rho: &[Real],
+) -> Real {
+    let width: Real = bands.iter().map(|&(a, b)| (b - a).max(0.0)).sum();
+    if width <= 0.0 {
+        return Real::NAN;
+    }
+    let half = 0.5 * dx;
+    let volume: Real = pos
+        .iter()
+        .zip(mass.iter().zip(rho))
+        .map(|(x, (m, r))| {
+            let inside: Real = bands
+                .iter()
+                .map(|&(a, b)| ((x.x + half).min(b) - (x.x - half).max(a)).max(0.0))
+                .sum();
+            inside / dx * m / r
+        })
+        .sum();
+    bottom + volume / width
+}
+
+/// The corners of a `width` × `height` box centred at `c` and turned by `angle`, in order.
+fn box_corners(c: Vector, angle: Real, width: Real, height: Real) -> [Vector; 4] {
+    let (sin, cos) = angle.sin_cos();
+    let (a, b) = (0.5 * width, 0.5 * height);
+    [(-a, -b), (a, -b), (a, b), (-a, b)]
+        .map(|(x, y)| c + Vector::new(cos * x - sin * y, sin * x + cos * y))
+}
+
+/// The area of the convex polygon `corners` (in order) below the line y = `level`: the polygon
+/// clipped to the half-plane (Sutherland–Hodgman, one plane), then the shoelace formula.
+fn area_below(corners: &[Vector], level: Real) -> Real {
+    let mut clipped: Vec<Vector> = Vec::with_capacity(corners.len() + 2);
+    for (k, &p) in corners.iter().enumerate() {
+        let q = corners[(k + 1) % corners.len()];
+        let (p_in, q_in) = (p.y <= level, q.y <= level);
+        if p_in {
+            clipped.push(p);
+        }
+        if p_in != q_in {
+            let t = (level - p.y) / (q.y - p.y);
+            clipped.push(p + (q - p) * t);
+        }
+    }
+    let twice: Real = (0..clipped.len())
+        .map(|k| {
+            let (p, q) = (clipped[k], clipped[(k + 1) % clipped.len()]);
+            p.x * q.y - q.x * p.y
+        })
+        .sum();
+    0.5 * twice.abs()
+}
+
+/// `floating_body`: the draft, the box's area below the free-surface level far from it
+/// (`volume_level`) over its width (the level less the bottom when upright; at a tilt, the flat
+/// draft of the same displaced area), averaged over the last fifth of the run, against
+/// Archimedes' ρ_s/ρ_f · height; that level (`free_surface_level`); the mean tilt from upright
+/// over that time, |θ − π round(θ/π)| (rad: a box released at an angle with its rotation free
+/// must come back); and the largest body speed.
 pub fn floating_body(
     scene: &Scene,
     solver: &mut Solver,
@@ -349,41 +420,31 @@ pub fn floating_body(
     let reach = 4.0 * dx;
     let samples = 100;
     let (mut k, mut count, mut draft_sum, mut max_speed) = (0usize, 0usize, 0.0, 0.0f64);
-    let mut tilt_sum = 0.0;
-    let mut tops: Vec<Real> = Vec::new();
+    let (mut tilt_sum, mut level_sum) = (0.0, 0.0);
     run_sampled(solver, end, samples, progress, |s| {
         k += 1;
         let Some(b) = s.boundary() else { return };
         let st = b.solids[k_body].state;
         max_speed = max_speed.max(st.vel.norm());
         if k > samples - samples / 5 {
-            // The box turned by θ reaches ½(w |cos θ| + h |sin θ|) sideways and
-            // ½(w |sin θ| + h |cos θ|) down from its centre.
+            // The box turned by θ reaches ½(w |cos θ| + h |sin θ|) sideways from its centre.
             let (sin, cos) = st.angle.sin_cos();
             let half_x = 0.5 * (width * cos.abs() + height * sin.abs());
-            let half_y = 0.5 * (width * sin.abs() + height * cos.abs());
-            // Free-surface level: the mean over the Δx-wide columns of the bands between the
-            // tank walls and the body (2h clear of both) of each column's highest fluid particle
-            // (+ Δx/2): the still level on a flat surface, and its mean under the waves the
-            // body's release leaves (the highest particle of the band would follow the crests).
+            // Free-surface level from the water's volume (`volume_level`): the depth of the
+            // fluid in the bands between the tank walls and the body (2h clear of both) is its
+            // volume Σ m/ρ over their width.
             let (left, right) = (st.pos.x - half_x, st.pos.x + half_x);
-            let columns = ((w.max.x - w.min.x) / dx).ceil() as usize + 1;
-            tops.clear();
-            tops.resize(columns, Real::NEG_INFINITY);
-            for p in &s.particles().pos {
-                if (p.x > w.min.x + reach && p.x < left - reach)
-                    || (p.x > right + reach && p.x < w.max.x - reach)
-                {
-                    let c = (((p.x - w.min.x) / dx).floor().max(0.0) as usize).min(columns - 1);
-                    tops[c] = tops[c].max(p.y);
-                }
-            }
-            let (sum, n) = tops
-                .iter()
-                .filter(|t| t.is_finite())
-                .fold((0.0, 0usize), |(s, n), t| (s + t, n + 1));
-            let level = sum / n.max(1) as Real + 0.5 * dx;
-            draft_sum += level - (st.pos.y - half_y);
+            let bands = [
+                (w.min.x + reach, left - reach),
+                (right + reach, w.max.x - reach),
+            ];
+            let p = s.particles();
+            let level = volume_level(&bands, dx, w.min.y, &p.pos, &p.mass, &p.rho);
+            // Archimedes' draft at any angle: the box's area below the level over its width
+            // (level − bottom when upright).
+            let corners = box_corners(st.pos, st.angle, width, height);
+            draft_sum += area_below(&corners, level) / width;
+            level_sum += level;
             // Upright: the long side level, θ a multiple of π.
             tilt_sum += (st.angle - PI * (st.angle / PI).round()).abs();
             count += 1;
@@ -395,10 +456,70 @@ pub fn floating_body(
     metrics.insert("draft_sph".into(), draft);
     metrics.insert("draft_rel_error".into(), (draft - exact).abs() / exact);
     metrics.insert("mean_tilt".into(), tilt_sum / n);
+    metrics.insert("free_surface_level".into(), level_sum / n);
     metrics.insert("max_body_speed".into(), max_speed);
     metrics.insert(
         "max_density_deviation".into(),
         solver.diagnostics().max_density_deviation,
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Water of depth 1.5 on a lattice of spacing 0.05, each particle of area Δx² (m/ρ).
+    fn column_of_water() -> (Vec<Vector>, Vec<Real>, Vec<Real>) {
+        let dx = 0.05;
+        let pos: Vec<Vector> = (0..80)
+            .flat_map(|i| {
+                (0..30).map(move |k| Vector::new((i as Real + 0.5) * dx, (k as Real + 0.5) * dx))
+            })
+            .collect();
+        let rho: Vec<Real> = pos.iter().map(|p| 1000.0 + 10.0 * (1.5 - p.y)).collect();
+        let mass = rho.iter().map(|r| r * dx * dx).collect();
+        (pos, mass, rho)
+    }
+
+    /// The volume level reads the depth exactly with band edges off the lattice's cell edges, and
+    /// moves by a fraction of Δx²/width, not by a whole one, when a top particle drifts a third of
+    /// Δx across a band's edge.
+    #[test]
+    fn the_volume_level_is_the_water_depth_wherever_the_bands_end() {
+        let dx = 0.05;
+        let (mut pos, mass, rho) = column_of_water();
+        let bands = [(0.213, 1.301), (2.517, 3.8)];
+        let level = volume_level(&bands, dx, 0.0, &pos, &mass, &rho);
+        assert!((level - 1.5).abs() < 1e-12, "{level}");
+        // The top particle of the column at x = 0.225, whose strip [0.2, 0.25] the first band
+        // (from 0.213) cuts, drifts left by Δx/3: a third of its area leaves the band.
+        let top = pos
+            .iter()
+            .position(|p| (p.x - 0.225).abs() < 1e-9 && (p.y - 1.475).abs() < 1e-9)
+            .unwrap();
+        pos[top].x -= dx / 3.0;
+        let moved = volume_level(&bands, dx, 0.0, &pos, &mass, &rho);
+        let whole = dx * dx / (bands[0].1 - bands[0].0 + bands[1].1 - bands[1].0);
+        let change = (moved - level).abs();
+        assert!(
+            change > 0.0 && change < 0.5 * whole,
+            "{change} against {whole}"
+        );
+        assert!(volume_level(&[(1.0, 1.0)], dx, 0.0, &pos, &mass, &rho).is_nan());
+    }
+
+    /// The box's area below the level is width × (level − bottom) upright, the same when it is
+    /// turned by π, and for a box turned by 30° about a centre on the level half its area.
+    #[test]
+    fn the_area_below_the_level_is_archimedes_draft_times_the_width() {
+        let c = Vector::new(2.0, 1.6);
+        let upright = box_corners(c, 0.0, 1.0, 0.5);
+        assert!((area_below(&upright, 1.5) - 0.15).abs() < 1e-12);
+        assert!((area_below(&box_corners(c, PI, 1.0, 0.5), 1.5) - 0.15).abs() < 1e-12);
+        assert!(area_below(&upright, 1.0).abs() < 1e-12);
+        assert!((area_below(&upright, 2.0) - 0.5).abs() < 1e-12);
+        let turned = box_corners(c, PI / 6.0, 1.0, 0.5);
+        assert!((area_below(&turned, 1.6) - 0.25).abs() < 1e-12);
+    }
 }

@@ -533,10 +533,12 @@ impl Boundary {
     }
 
     /// The solids' momentum Σ M V (each solid's mass times its centre's velocity; a fixed solid
-    /// adds nothing).
+    /// adds nothing, and a wall enclosure, whose mass is not finite, is left out rather than
+    /// turning the sum into NaN).
     pub fn momentum(&self) -> Vector {
         self.solids
             .iter()
+            .filter(|s| s.body.mass.is_finite())
             .fold(Vector::zeros(), |p, s| p + s.state.vel * s.body.mass)
     }
 
@@ -604,6 +606,22 @@ impl Boundary {
 mod tests {
     use super::*;
     use crate::scene::Scene;
+
+    /// A tank's walls (infinite mass, at rest) leave the solids' momentum at zero instead of
+    /// 0 · ∞ = NaN; a free body beside them still counts.
+    #[test]
+    fn walls_leave_the_solids_momentum_finite() {
+        let tank = Scene::load("hydrostatic", &["resolution.particles=10".into()]).unwrap();
+        let b = Boundary::new(&tank.solids()).unwrap();
+        assert_eq!(b.momentum(), Vector::zeros());
+        let boxed = Scene::load("floating_body", &["resolution.particles=10".into()]).unwrap();
+        let mut b = Boundary::new(&boxed.solids()).unwrap();
+        for s in &mut b.solids {
+            s.state.vel = Vector::new(0.0, -1.0);
+        }
+        let p = b.momentum();
+        assert!(p.x == 0.0 && p.y < 0.0 && p.y.is_finite(), "{p}");
+    }
 
     /// An undulating body's ghosts take their volumes from the deformation's area ratio: on a
     /// bent fish they differ from the straight body's by more than 1 % on the outer rows, while
