@@ -256,6 +256,12 @@ fn polygon_signed_distance(v: &[Vector], p: Vector) -> Real {
     }
 }
 
+/// The area of the polygon `v` (vertices in order, either sense; the shoelace formula of
+/// [`polygon_moments`]).
+pub fn polygon_area(v: &[Vector]) -> Real {
+    polygon_moments(v).0.abs()
+}
+
 /// Signed area, centroid and polar second moment about the centroid of a simple polygon (Green's
 /// theorem; the signs follow the orientation, the moment is returned positive).
 fn polygon_moments(v: &[Vector]) -> (Real, Vector, Real) {

@@ -3,8 +3,9 @@
 
 use std::collections::BTreeMap;
 
-use crate::body::Walls;
-use crate::math::{Real, Vector, PI};
+use crate::body::shape::polygon_area;
+use crate::body::{Shape, Walls};
+use crate::math::{Real, Rotation, Vector, PI};
 use crate::scene::bodies::Placed;
 use crate::scene::{Region, Scene, ShapeDecl};
 use crate::solver::{Solver, StepError};
@@ -330,7 +331,7 @@ pub fn cavity(
 /// particle sideways into the next one, and never high; whole particles counted by their centres
 /// move the level by Δx²/width each time one crosses an edge (docs/validation-studies.md,
 /// "Bodies at an angle"). Returns NaN where the bands hold no width.
-pub(super) fn volume_level(
+fn volume_level(
     bands: &[(Real, Real)],
     dx: Real,
     bottom: Real,
@@ -357,20 +358,13 @@ pub(super) fn volume_level(
     bottom + volume / width
 }
 
-/// The corners of a `width` × `height` box centred at `c` and turned by `angle`, in order.
-fn box_corners(c: Vector, angle: Real, width: Real, height: Real) -> [Vector; 4] {
-    let (sin, cos) = angle.sin_cos();
-    let (a, b) = (0.5 * width, 0.5 * height);
-    [(-a, -b), (a, -b), (a, b), (-a, b)]
-        .map(|(x, y)| c + Vector::new(cos * x - sin * y, sin * x + cos * y))
-}
-
-/// The area of the convex polygon `corners` (in order) below the line y = `level`: the polygon
-/// clipped to the half-plane (Sutherland–Hodgman, one plane), then the shoelace formula.
-fn area_below(corners: &[Vector], level: Real) -> Real {
-    let mut clipped: Vec<Vector> = Vec::with_capacity(corners.len() + 2);
-    for (k, &p) in corners.iter().enumerate() {
-        let q = corners[(k + 1) % corners.len()];
+/// The area of the convex polygon `outline` (in order, first point repeated last, as
+/// [`Shape::outline`] gives it) below the line y = `level`: the polygon clipped to the
+/// half-plane (Sutherland–Hodgman, one plane), then its area ([`polygon_area`]).
+fn area_below(outline: &[Vector], level: Real) -> Real {
+    let mut clipped: Vec<Vector> = Vec::with_capacity(outline.len() + 2);
+    for edge in outline.windows(2) {
+        let (p, q) = (edge[0], edge[1]);
         let (p_in, q_in) = (p.y <= level, q.y <= level);
         if p_in {
             clipped.push(p);
@@ -380,13 +374,7 @@ fn area_below(corners: &[Vector], level: Real) -> Real {
             clipped.push(p + (q - p) * t);
         }
     }
-    let twice: Real = (0..clipped.len())
-        .map(|k| {
-            let (p, q) = (clipped[k], clipped[(k + 1) % clipped.len()]);
-            p.x * q.y - q.x * p.y
-        })
-        .sum();
-    0.5 * twice.abs()
+    polygon_area(&clipped)
 }
 
 /// `floating_body`: the draft, the box's area below the free-surface level far from it
@@ -421,6 +409,11 @@ pub fn floating_body(
     let samples = 100;
     let (mut k, mut count, mut draft_sum, mut max_speed) = (0usize, 0usize, 0.0, 0.0f64);
     let (mut tilt_sum, mut level_sum) = (0.0, 0.0);
+    let body_outline = Shape::Box {
+        half: Vector::new(0.5 * width, 0.5 * height),
+    }
+    .outline(dx);
+    let mut outline: Vec<Vector> = Vec::with_capacity(body_outline.len());
     run_sampled(solver, end, samples, progress, |s| {
         k += 1;
         let Some(b) = s.boundary() else { return };
@@ -442,8 +435,10 @@ pub fn floating_body(
             let level = volume_level(&bands, dx, w.min.y, &p.pos, &p.mass, &p.rho);
             // Archimedes' draft at any angle: the box's area below the level over its width
             // (level − bottom when upright).
-            let corners = box_corners(st.pos, st.angle, width, height);
-            draft_sum += area_below(&corners, level) / width;
+            let rot = Rotation::new(st.angle);
+            outline.clear();
+            outline.extend(body_outline.iter().map(|&v| st.pos + rot.apply(v)));
+            draft_sum += area_below(&outline, level) / width;
             level_sum += level;
             // Upright: the long side level, θ a multiple of π.
             tilt_sum += (st.angle - PI * (st.angle / PI).round()).abs();
@@ -514,12 +509,21 @@ mod tests {
     #[test]
     fn the_area_below_the_level_is_archimedes_draft_times_the_width() {
         let c = Vector::new(2.0, 1.6);
-        let upright = box_corners(c, 0.0, 1.0, 0.5);
+        let placed = |angle: Real| -> Vec<Vector> {
+            let rot = Rotation::new(angle);
+            Shape::Box {
+                half: Vector::new(0.5, 0.25),
+            }
+            .outline(0.05)
+            .into_iter()
+            .map(|v| c + rot.apply(v))
+            .collect()
+        };
+        let upright = placed(0.0);
         assert!((area_below(&upright, 1.5) - 0.15).abs() < 1e-12);
-        assert!((area_below(&box_corners(c, PI, 1.0, 0.5), 1.5) - 0.15).abs() < 1e-12);
+        assert!((area_below(&placed(PI), 1.5) - 0.15).abs() < 1e-12);
         assert!(area_below(&upright, 1.0).abs() < 1e-12);
         assert!((area_below(&upright, 2.0) - 0.5).abs() < 1e-12);
-        let turned = box_corners(c, PI / 6.0, 1.0, 0.5);
-        assert!((area_below(&turned, 1.6) - 0.25).abs() < 1e-12);
+        assert!((area_below(&placed(PI / 6.0), 1.6) - 0.25).abs() < 1e-12);
     }
 }
